@@ -1,0 +1,63 @@
+"""FMU adapter: double-acting cylinder (Cho 2001) -- physics in components.cylinder."""
+import numpy as np
+
+from components.adapters.base import HydroSlave as Fmi2Slave, Var
+from components.cylinder import SPECS, DoubleActingCylinder
+from components.interfaces import FlowPort, TranslationalLoadPort
+
+
+class Cylinder(Fmi2Slave):
+    description = "Double-acting cylinder: two compressible chambers, piston with friction and end stops (Cho 2001)"
+    PARAMETERS = SPECS
+    DEFAULTS = ("cho2001", "cylinder")
+    INPUTS = (
+        Var("Q_A", "m3/s", "flow into chamber A at p_A_lin"),
+        Var("Q_B", "m3/s", "flow into chamber B at p_B_lin"),
+        Var("dQA_dpA", "m3/(s.Pa)", "supply slope dQ_A/dp_A (0: plain exchange)"),
+        Var("dQB_dpB", "m3/(s.Pa)", "supply slope dQ_B/dp_B (0: plain exchange)"),
+        Var("p_A_lin", "Pa", "pressure at which Q_A was evaluated", 3.5e6),
+        Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated", 3.5e6),
+        Var("dQA_dt", "m3/s2", "rate of change of Q_A"),
+        Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
+        Var("F_load", "N", "load force on the piston at (y_lin, v_lin), positive opposing extension"),
+        Var("k_load", "N/m", "load stiffness dF/dy"),
+        Var("b_load", "N.s/m", "load damping dF/dv"),
+        Var("m_load", "kg", "load mass moving with the piston", 0.0, 0.0),
+        Var("y_lin", "m", "position at which F_load was evaluated"),
+        Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
+    )
+    OUTPUTS = (
+        Var("p_A", "Pa", "chamber-A pressure", 3.5e6),
+        Var("p_B", "Pa", "chamber-B pressure", 3.5e6),
+        Var("p_L", "Pa", "load pressure p_A - p_B"),
+        Var("y", "m", "piston position"),
+        Var("v", "m/s", "piston velocity"),
+        Var("F", "N", "actuator force A_A p_A - A_B p_B - F_friction (eq. 3.3)"),
+    )
+
+    def build(self, params):
+        self.physics = DoubleActingCylinder(params)
+        self.x = self.physics.initial_state()
+        self._publish()
+
+    def _publish(self):
+        pa, pb, y, v = (float(c) for c in self.x)
+        self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
+        self.F = self.physics.actuator_force(self.x)
+
+    def advance(self, t, h):
+        if self.m_load < 0.0:
+            self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
+        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt)
+        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt)
+        load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
+        self.x = self.physics.step(self.x, h, qa, qb, load)
+        self._publish()
+
+    def internal_state(self):
+        return [float(c) for c in self.x]
+
+    def restore_internal(self, state):
+        if self.physics is None:
+            self.physics = DoubleActingCylinder(self.parameter_set())
+        self.x = np.array(state, dtype=float)

@@ -1,0 +1,37 @@
+"""FMU adapter: sampled PID controller (Cho 2001 eqs. 3.6/3.7) -- physics in components.controllers."""
+from components.adapters.base import HydroSlave as Fmi2Slave, Var
+from components.controllers import PID, PID_SPECS
+
+
+class PIDController(Fmi2Slave):
+    description = "Digital PID with derivative filter and anti-windup, sampled at its own period, output held"
+    PARAMETERS = PID_SPECS
+    DEFAULTS = ("cho2001", "pid")
+    INPUTS = (
+        Var("r", "", "reference (unit of the measured quantity)"),
+        Var("y", "", "measurement"),
+    )
+    OUTPUTS = (
+        Var("u", "V", "command (held between samples)"),
+        Var("e", "", "control error r - y at the last sample"),
+    )
+
+    def build(self, params):
+        self.physics = PID(params)
+        self.physics.clock.t0 = self.time
+        self.u, self.e = self.physics.u, 0.0
+
+    def advance(self, t, h):
+        self.u = self.physics.advance(t, h, {"r": self.r, "y": self.y})
+        self.e = self.physics.state[2]
+
+    def internal_state(self):
+        c = self.physics.clock
+        return [c.t0, c.k, self.physics.u, list(self.physics.state)]
+
+    def restore_internal(self, state):
+        if self.physics is None:
+            self.physics = PID(self.parameter_set())
+        t0, k, u, st = state
+        c = self.physics.clock
+        c.t0, c.k, self.physics.u, self.physics.state = t0, int(k), u, list(st)

@@ -1,0 +1,42 @@
+"""FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
+from components.adapters.base import HydroSlave as Fmi2Slave, Var
+from components.servovalve import SPECS, Servovalve as Physics
+
+
+class Servovalve(Fmi2Slave):
+    description = "Servovalve: first-order spool behind a VCCS, 4-way critical-centre orifice flow (Kim & Chang 1992)"
+    PARAMETERS = SPECS
+    DEFAULTS = ("kim1992", "servovalve")
+    INPUTS = (
+        Var("u", "V", "command voltage to the VCCS"),
+        Var("p_L", "Pa", "load pressure of the motor"),
+    )
+    OUTPUTS = (
+        Var("x_v", "A", "spool position as equivalent torque-motor current (x3 = x_v/K_v of the paper)"),
+        Var("Q_L", "m3/s", "load flow at p_lin"),
+        Var("dQ_dp", "m3/(s.Pa)", "slope dQ_L/dP_L (interface Jacobian)"),
+        Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
+        Var("dQ_dt", "m3/s2", "rate of change of Q_L from the spool motion"),
+    )
+
+    def build(self, params):
+        self.physics = Physics(params)
+        self.spool = params.initial_spool
+        self._publish()
+
+    def _publish(self):
+        port = self.physics.port(self.spool, self.u, self.p_L)
+        self.x_v = self.spool
+        self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt = port.q, port.dq_dp, port.p_lin, port.dq_dt
+
+    def advance(self, t, h):
+        self.spool = self.physics.spool_step(self.spool, self.u, h)
+        self._publish()
+
+    def internal_state(self):
+        return [self.spool]
+
+    def restore_internal(self, state):
+        if self.physics is None:
+            self.physics = Physics(self.parameter_set())
+        self.spool = state[0]

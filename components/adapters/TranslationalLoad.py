@@ -1,0 +1,38 @@
+"""FMU adapter: translational load (Cho 2001 load spring) -- physics in components.loads."""
+from components.adapters.base import HydroSlave as Fmi2Slave, Var
+from components.loads import TRANSLATIONAL_SPECS, TranslationalLoad as Physics
+
+
+class TranslationalLoad(Fmi2Slave):
+    description = "Spring-damper-mass load rigidly attached to a piston; reports force and impedance"
+    PARAMETERS = TRANSLATIONAL_SPECS
+    DEFAULTS = ("cho2001", "translational_load")
+    INPUTS = (
+        Var("y", "m", "piston position"),
+        Var("v", "m/s", "piston velocity"),
+        Var("F_ext", "N", "external force added to the load reaction"),
+    )
+    OUTPUTS = (
+        Var("F_load", "N", "load force on the piston, positive opposing extension"),
+        Var("k_load", "N/m", "load stiffness dF/dy"),
+        Var("b_load", "N.s/m", "load damping dF/dv"),
+        Var("m_load", "kg", "load mass"),
+        Var("y_lin", "m", "position at which F_load was evaluated"),
+        Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
+    )
+
+    def build(self, params):
+        self.physics = Physics(params)
+        self._publish()
+
+    def _publish(self):
+        port = self.physics.port(self.y, self.v, self.F_ext)
+        self.F_load, self.k_load, self.b_load, self.m_load = port.force, port.stiffness, port.damping, port.mass
+        self.y_lin, self.v_lin = port.y_lin, port.v_lin
+
+    def advance(self, t, h):
+        self._publish()
+
+    def restore_internal(self, state):
+        if self.physics is None:
+            self.physics = Physics(self.parameter_set())

@@ -1,0 +1,163 @@
+"""Thin pythonfmu adapter base shared by every FMU of the project.
+
+An adapter declares its variables as data (:class:`Var` tuples and the
+component's :class:`~components.parameters.ParamSpec` list), builds the physics
+object of :mod:`components` at the end of initialisation, and moves it forward
+in :meth:`HydroSlave.advance`.  Everything pythonfmu 0.7 lacks is handled here
+or in ``build_fmus.py``:
+
+* every variable gets unit, description, limits and start value (written into
+  modelDescription.xml by ``build_fmus.py`` from :meth:`HydroSlave.variable_table`);
+* outputs are ``initial="calculated"`` and ModelStructure lists them with
+  their true dependencies (:attr:`HydroSlave.FEEDTHROUGH`) and InitialUnknowns;
+* get/set FMU state includes the physics state that is not a registered
+  variable (integrator and controller memory), restored exactly;
+* bad parameters are refused at initialisation, NaN/Inf inputs at doStep, each
+  with a log message naming the variable, the value and the unit.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+from ..parameters import ParamSpec, ParameterError, ParameterSet, paper_values
+
+
+class Var(NamedTuple):
+    """An input or output of an FMU."""
+
+    name: str
+    unit: str
+    description: str
+    start: float = 0.0
+    minimum: float | None = None
+    maximum: float | None = None
+
+
+class FMUInputError(ValueError):
+    """An input is NaN or infinite."""
+
+
+class HydroSlave(Fmi2Slave):
+    """Common behaviour of the project's FMUs (not an FMU itself)."""
+
+    author = "HydroServo FMUs contributors"
+    license = "MIT"
+    version = "0.1.0"
+
+    #: parameter specifications of the wrapped component
+    PARAMETERS: tuple[ParamSpec, ...] = ()
+    #: (paper, section) of the parameter file that supplies the start values
+    DEFAULTS: tuple[str, str] = ("", "")
+    INPUTS: tuple[Var, ...] = ()
+    OUTPUTS: tuple[Var, ...] = ()
+    #: output name -> input names it depends on directly (within the same instant)
+    FEEDTHROUGH: dict[str, tuple[str, ...]] = {}
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        defaults = paper_values(*self.DEFAULTS, self.PARAMETERS) if self.PARAMETERS else {}
+        for spec in self.PARAMETERS:
+            setattr(self, spec.name, defaults[spec.name])
+            self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                                        description=spec.description))
+        for var in self.INPUTS:
+            setattr(self, var.name, var.start)
+            self.register_variable(Real(var.name, causality=Fmi2Causality.input,
+                                        variability=Fmi2Variability.continuous, description=var.description))
+        for var in self.OUTPUTS:
+            setattr(self, var.name, var.start)
+            self.register_variable(Real(var.name, causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous,
+                                        initial=Fmi2Initial.calculated, description=var.description))
+        self.time = 0.0
+        self.physics = None
+
+    # --- metadata for build_fmus.py ---------------------------------------
+    @classmethod
+    def variable_table(cls) -> dict[str, dict[str, Any]]:
+        """``{name: {unit, min, max, causality}}`` for post-processing modelDescription.xml."""
+        table: dict[str, dict[str, Any]] = {}
+        for spec in cls.PARAMETERS:
+            lo = spec.minimum if (spec.minimum is not None and not spec.strict_min) else None
+            table[spec.name] = dict(unit=spec.unit, min=lo, max=spec.maximum, causality="parameter")
+        for var in cls.INPUTS:
+            table[var.name] = dict(unit=var.unit, min=var.minimum, max=var.maximum, causality="input")
+        for var in cls.OUTPUTS:
+            table[var.name] = dict(unit=var.unit, min=var.minimum, max=var.maximum, causality="output")
+        return table
+
+    # --- hooks for the concrete adapters -----------------------------------
+    def build(self, params: ParameterSet) -> None:
+        """Create ``self.physics`` from validated parameters and set the initial outputs."""
+        raise NotImplementedError
+
+    def advance(self, t: float, h: float) -> None:
+        """Move the physics from ``t`` to ``t + h`` with the current inputs and set the outputs."""
+        raise NotImplementedError
+
+    def internal_state(self) -> list:
+        """Physics memory that is not a registered variable (JSON-serialisable)."""
+        return []
+
+    def restore_internal(self, state: list) -> None:
+        pass
+
+    # --- helpers -------------------------------------------------------------
+    def parameter_set(self) -> ParameterSet:
+        values = {spec.name: getattr(self, spec.name) for spec in self.PARAMETERS}
+        return ParameterSet(self.PARAMETERS, values, owner=self.instance_name)
+
+    def fail(self, message: str) -> None:
+        """Log an error message for the host and raise (the FMI call then fails)."""
+        self.log(message, Fmi2Status.error)
+        raise FMUInputError(message)
+
+    def _check_finite(self, variables: tuple[Var, ...], what: str) -> None:
+        for var in variables:
+            value = getattr(self, var.name)
+            if not math.isfinite(value):
+                self.fail(f"{self.instance_name}: {what} {var.name} = {value} {var.unit} at t = {self.time:.9g} s "
+                          f"is not finite")
+
+    # --- FMI life cycle ------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        self.time = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self.build(self.parameter_set())
+        except ParameterError as exc:
+            self.fail(f"{self.instance_name}: {exc}")
+        self._check_finite(self.INPUTS, "input")
+        self._check_finite(self.OUTPUTS, "output")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
+        self.time = current_time
+        self._check_finite(self.INPUTS, "input")
+        self.advance(current_time, step_size)
+        self.time = current_time + step_size
+        self._check_finite(self.OUTPUTS, "output")
+        return True
+
+    # --- FMU state -------------------------------------------------------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = {var.name: var.getter() for var in self.vars.values()}
+        state["__time__"] = self.time
+        state["__internal__"] = self.internal_state()
+        return state
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        by_name = {v.name: v for v in self.vars.values()}
+        for name, value in state.items():
+            var = by_name.get(name)
+            if var is not None and var.setter is not None:
+                var.setter(value)
+        self.time = state.get("__time__", self.time)
+        self.restore_internal(state.get("__internal__", []))

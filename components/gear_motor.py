@@ -1,0 +1,120 @@
+"""Gear motor with nonlinear losses -- Kim & Chang (1992), eqs. (3)-(8).
+
+States ``(omega, P_L, theta)``::
+
+    V_t/(4 beta_e) P_L' = Q_L - D_m omega - (C_0 + C_1 |omega|) g(P_L)      (3), (6), (7)
+    (J_m + J_L) omega'  = D_m P_L - T_f(omega) - T_L                        (4), (5), (8)
+    theta' = omega
+
+    T_f(omega) = B_0 omega + B_1 omega |omega| + B_2 omega^3 + T_c tanh(omega/w_s)
+    g(P_L)     = P_L (P_L^2 + p_r^2)^((n-1)/2)      (regularised P_L^n, n = 0.3)
+
+For ``omega >= 0`` and ``P_L >> p_r`` these are the paper's equations
+(8): ``B_0 w + B_1 w^2 + B_2 w^3`` and (7): ``(C_0 + C_1 w) P_L^n``; the
+absolute values make friction and leakage odd so that reversal is physical.
+The paper's eq. (9) prints ``-D_m/J_t x2`` in the speed equation; that contradicts
+eq. (4) and makes the open loop a saddle, so eq. (4) is used (NOTES.md).
+``T_c`` (0.117 N*m, Sec. 5.2) is not in the paper's model (8); it defaults to 0.
+"""
+from __future__ import annotations
+
+import math
+
+from .hydraulics import signed_power
+from .integrators import rk4_step, substeps
+from .interfaces import FlowPort, RotationalLoadPort
+from .parameters import ParamSpec, ParameterSet, anyreal, nonnegative, paper_parameters, positive
+
+SPECS: tuple[ParamSpec, ...] = (
+    positive("displacement", "m3/rad", "motor displacement D_m"),
+    positive("volume", "m3", "total compressed volume V_t"),
+    positive("bulk_modulus", "Pa", "effective bulk modulus beta_e"),
+    positive("rotor_inertia", "kg.m2", "inertia turning with the motor shaft J_m"),
+    anyreal("friction_b0", "N.m.s/rad", "viscous friction coefficient B_0"),
+    anyreal("friction_b1", "N.m.s2/rad2", "quadratic friction coefficient B_1"),
+    anyreal("friction_b2", "N.m.s3/rad3", "cubic friction coefficient B_2"),
+    nonnegative("coulomb_friction", "N.m", "Coulomb friction torque T_c"),
+    positive("friction_speed", "rad/s", "speed scale of the tanh-smoothed Coulomb friction"),
+    nonnegative("leakage_c0", "m3/(s.Pa^n)", "leakage coefficient C_0 (flow = (C_0 + C_1|w|) P_L^n)"),
+    nonnegative("leakage_c1", "m3/(rad.Pa^n)", "speed-dependent leakage coefficient C_1"),
+    ParamSpec("leakage_exponent", "1", "leakage pressure exponent n", 0.0, 1.0, strict_min=True),
+    positive("leakage_reg_pressure", "Pa", "regularisation pressure p_r of P_L^n near zero"),
+    anyreal("initial_speed", "rad/s", "omega at t = 0"),
+    anyreal("initial_pressure", "Pa", "P_L at t = 0"),
+    positive("max_internal_step", "s", "largest internal RK4 sub-step"),
+)
+
+
+def default_parameters(**overrides: float) -> ParameterSet:
+    """Kim & Chang (1992) parameter set from ``params/kim1992.toml``."""
+    return paper_parameters("kim1992", "gear_motor", SPECS, **overrides)
+
+
+#: RK4 is stable for h*|lambda| < 2.78; sub-steps keep h*|lambda| below this
+RK4_STEP_LIMIT = 1.5
+
+
+class GearMotor:
+    """Physics of the gear motor (no FMI here)."""
+
+    n_states = 3
+
+    def __init__(self, params: ParameterSet):
+        p = params
+        self.params = p
+        self.dm = p.displacement
+        self.kp = 4.0 * p.bulk_modulus / p.volume
+        self.jm = p.rotor_inertia
+        self.b0, self.b1, self.b2 = p.friction_b0, p.friction_b1, p.friction_b2
+        self.tc, self.ws = p.coulomb_friction, p.friction_speed
+        self.c0, self.c1, self.n, self.pr = p.leakage_c0, p.leakage_c1, p.leakage_exponent, p.leakage_reg_pressure
+        self.h_max = p.max_internal_step
+
+    def initial_state(self) -> list[float]:
+        return [self.params.initial_speed, self.params.initial_pressure, 0.0]
+
+    def friction(self, w: float) -> float:
+        """Friction torque ``T_f(omega)`` [N*m], eqs. (5), (8)."""
+        return w * (self.b0 + self.b1 * abs(w) + self.b2 * w * w) + self.tc * math.tanh(w / self.ws)
+
+    def friction_slope(self, w: float) -> float:
+        th = math.tanh(w / self.ws)
+        return self.b0 + 2.0 * self.b1 * abs(w) + 3.0 * self.b2 * w * w + self.tc * (1.0 - th * th) / self.ws
+
+    def leakage(self, w: float, p: float) -> tuple[float, float]:
+        """Leakage flow ``(C_0 + C_1|w|) g(P_L)`` [m^3/s] and its slope dQ/dP_L, eqs. (6), (7)."""
+        g, dg = signed_power(p, self.n, self.pr)
+        c = self.c0 + self.c1 * abs(w)
+        return c * g, c * dg
+
+    def rhs(self, x, tau: float, q: FlowPort, load: RotationalLoadPort) -> list[float]:
+        """``d(omega, P_L, theta)/dt`` with the linearised valve supply and load."""
+        w, p = x[0], x[1]
+        leak, _ = self.leakage(w, p)
+        dw = (self.dm * p - self.friction(w) - load.torque_at(w)) / (self.jm + load.inertia)
+        dp = self.kp * (q.flow(p, tau) - self.dm * w - leak)
+        return [dw, dp, w]
+
+    def stiffness_estimate(self, x, q: FlowPort, load: RotationalLoadPort) -> float:
+        """Bound on the local eigenvalue magnitudes [1/s], to choose stable RK4 sub-steps."""
+        w, p = x[0], x[1]
+        _, dleak = self.leakage(w, p)
+        j = self.jm + load.inertia
+        pressure_pole = self.kp * (abs(q.dq_dp) + dleak)
+        speed_pole = abs(self.friction_slope(w) + load.damping) / j
+        hydraulic_mode = math.sqrt(self.kp * self.dm * self.dm / j)
+        return pressure_pole + speed_pole + hydraulic_mode
+
+    def step(self, x, h: float, q: FlowPort, load: RotationalLoadPort) -> list[float]:
+        """Advance by ``h``: RK4 sub-steps, no larger than ``max_internal_step`` and stable."""
+        lam = self.stiffness_estimate(x, q, load)
+        h_lim = min(self.h_max, RK4_STEP_LIMIT / lam) if lam > 0.0 else self.h_max
+        n, dt = substeps(h, h_lim)
+        state = list(x)
+
+        def f(s, tau):
+            return self.rhs(s, tau, q, load)
+
+        for i in range(n):
+            state = rk4_step(f, state, i * dt, dt)
+        return state
