@@ -1,0 +1,163 @@
+"""The scenario catalogue: experiment files, named parameters and ``--set`` overrides.
+
+A scenario is ``scenarios/experiments/<name>.toml``::
+
+    description = "one line"
+    system = "cho_open_loop"          # scenarios/systems/<system>.ssd
+    reference = "cho"                 # monolithic reference model (scenarios.reference)
+    stop_time = 0.3                   # s
+    step_size = 1e-4                  # plant communication step, s
+    order = [["controller"], ["valve", "cylinder", "load"]]
+    outputs = ["cylinder.F", ...]
+    headline = ["cylinder.F"]
+    [steps]                           # per-instance communication steps, s
+    controller = 5e-3
+    [parameters.Kp]                   # a named parameter: --set Kp=...
+    default = 1.7e-3
+    unit = "V/N"
+    description = "proportional gain"
+    targets = ["controller.kp"]
+    [inputs."valve.v_i"]              # a signal; "$name" refers to a named parameter
+    type = "step"
+    time = 0.0
+    initial = 0.0
+    final = "$amplitude"
+
+``--set`` accepts a named parameter, ``stop_time``, ``step_size``,
+``output_interval``, ``coupling``, ``<instance>.step`` or any FMU parameter as
+``instance.parameter``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .model import Experiment, Scenario, ScenarioError, ScenarioParameter, Signal
+from .signals import resolve
+from .ssp import read_ssd
+
+HERE = Path(__file__).resolve().parent
+EXPERIMENT_DIR = HERE / "experiments"
+SYSTEM_DIR = HERE / "systems"
+EXPERIMENT_KEYS = ("stop_time", "step_size", "output_interval")
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in EXPERIMENT_DIR.glob("*.toml"))
+
+
+def load_scenario(name: str) -> Scenario:
+    """Read a scenario (experiment file and its SSD) by name."""
+    path = EXPERIMENT_DIR / f"{name}.toml"
+    if not path.exists():
+        raise ScenarioError(f"unknown scenario {name!r}; valid: {', '.join(scenario_names())}")
+    with path.open("rb") as fh:
+        raw = tomllib.load(fh)
+    system = read_ssd(SYSTEM_DIR / f"{raw['system']}.ssd")
+    params = {}
+    for pname, p in raw.get("parameters", {}).items():
+        params[pname] = ScenarioParameter(pname, float(p["default"]), p.get("unit", ""), p.get("description", ""),
+                                          tuple(p.get("targets", ())))
+    inputs = {}
+    for target, sig in raw.get("inputs", {}).items():
+        sig = dict(sig)
+        kind = sig.pop("type")
+        inputs[target] = Signal(kind, sig)
+    exp = Experiment(
+        stop_time=float(raw["stop_time"]),
+        step_size=float(raw["step_size"]),
+        start_time=float(raw.get("start_time", 0.0)),
+        steps={k: float(v) for k, v in raw.get("steps", {}).items()},
+        order=[list(g) for g in raw.get("order", [])],
+        inputs=inputs,
+        outputs=list(raw.get("outputs", [])),
+        headline=list(raw.get("headline", [])),
+        output_interval=raw.get("output_interval"),
+    )
+    return Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path))
+
+
+@dataclass
+class ResolvedScenario:
+    """A scenario with every override applied, ready to run."""
+
+    scenario: Scenario
+    values: dict[str, float]             #: named parameter values
+    coupling: str = "interface_jacobian"
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def system(self):
+        return self.scenario.system
+
+    @property
+    def experiment(self):
+        return self.scenario.experiment
+
+
+def parse_value(key: str, text: Any) -> Any:
+    if isinstance(text, (int, float)):
+        return float(text)
+    if key == "coupling":
+        return str(text)
+    try:
+        v = float(text)
+    except ValueError:
+        raise ScenarioError(f"{key}={text!r}: not a number") from None
+    if not math.isfinite(v):
+        raise ScenarioError(f"{key}={text!r}: not finite")
+    return v
+
+
+def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
+    """``(key, default, unit, description)`` of the scenario's named settings."""
+    e = scenario.experiment
+    rows = [(p.name, f"{p.default:g}", p.unit, p.description) for p in scenario.parameters.values()]
+    rows += [("stop_time", f"{e.stop_time:g}", "s", "end of the run"),
+             ("step_size", f"{e.step_size:g}", "s", "plant communication step"),
+             ("coupling", "interface_jacobian", "", "interface_jacobian | zoh")]
+    for name, h in e.steps.items():
+        rows.append((f"{name}.step", f"{h:g}", "s", f"communication step of {name}"))
+    return rows
+
+
+def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = None) -> ResolvedScenario:
+    """Apply overrides (named parameters, experiment keys, ``instance.parameter``)."""
+    scenario = copy.deepcopy(load_scenario(name) if isinstance(name, str) else name)
+    values = {p.name: p.default for p in scenario.parameters.values()}
+    coupling = "interface_jacobian"
+    e = scenario.experiment
+    comp_names = [c.name for c in scenario.system.components]
+    fmu_params: dict[str, dict[str, float]] = {}
+    for key, raw in (overrides or {}).items():
+        value = parse_value(key, raw)
+        if key in values:
+            values[key] = value
+        elif key in EXPERIMENT_KEYS:
+            setattr(e, key, value)
+        elif key == "coupling":
+            coupling = value
+        elif "." in key:
+            inst, var = key.split(".", 1)
+            if inst not in comp_names:
+                raise ScenarioError(f"unknown component {inst!r} in {key!r}; valid: {', '.join(comp_names)}")
+            if var == "step":
+                e.steps[inst] = value
+            else:
+                fmu_params.setdefault(inst, {})[var] = value
+        else:
+            valid = sorted(values) + list(EXPERIMENT_KEYS) + ["coupling", "<instance>.<parameter>"]
+            raise ScenarioError(f"unknown setting {key!r}; valid: {', '.join(valid)}")
+    for p in scenario.parameters.values():
+        for target in p.targets:
+            inst, var = target.split(".", 1)
+            scenario.system.component(inst).parameters[var] = values[p.name]
+    for inst, params in fmu_params.items():
+        scenario.system.component(inst).parameters.update(params)
+    for target, sig in e.inputs.items():
+        e.inputs[target] = Signal(sig.kind, resolve(sig.args, values))
+    return ResolvedScenario(scenario, values, coupling)

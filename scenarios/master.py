@@ -1,0 +1,389 @@
+"""Co-simulation master on FMPy's ``FMU2Slave`` API.
+
+Fixed communication step ``H`` for the plant, multi-rate for slower
+components (an instance whose step is an integer multiple ``k*H`` is stepped
+every ``k``-th plant step; otherwise it is stepped at ``H`` and its own sample
+clock decides when it samples).  The execution order is a list of groups:
+groups run one after the other (Gauss-Seidel: a group sees the outputs the
+groups before it produced in the same macro step), the members of a group run
+in parallel (Jacobi: they all see the outputs from before the group).
+
+Coupling: with ``coupling = "interface_jacobian"`` (default) the slope, rate
+and operating-point signals of the ports (:mod:`components.interfaces`) are
+exchanged with the values, and the receiving FMU integrates with the
+linearised supply; ``"zoh"`` drops the slopes and rates (plain zero-order-hold
+exchange of values) for comparison.
+
+Errors lose nothing: if an FMU call fails the run stops, the result keeps
+every row up to the failure, and ``result.error`` names the time, the
+instance, the FMI function and the FMU's log messages.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2True, fmi2ValueReference)
+
+from .model import Experiment, ScenarioError, SystemStructure
+from .signals import make_signal
+
+#: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
+JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "k_load", "b_load"})
+COUPLINGS = ("interface_jacobian", "zoh")
+STATUS_LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+class _FMUFile:
+    """A model description and its extraction directory, shared by all instances in the process."""
+
+    _cache: dict[Path, "_FMUFile"] = {}
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.md = read_model_description(str(path), validate=False)
+        self.dir = extract(str(path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.mtime = path.stat().st_mtime
+
+    @classmethod
+    def get(cls, path: Path) -> "_FMUFile":
+        path = path.resolve()
+        hit = cls._cache.get(path)
+        if hit is None or hit.mtime != path.stat().st_mtime:
+            hit = cls._cache[path] = cls(path)
+        return hit
+
+
+@dataclass
+class CosimResult:
+    """Outcome of a co-simulation run.
+
+    ``signals`` is a structured array with ``time`` first, then one column per
+    recorded ``instance.variable`` (SI units, see ``units``).  If the run
+    failed, ``error`` says where and why and ``signals`` holds every row up to
+    the failure.
+    """
+
+    signals: np.ndarray
+    units: dict[str, str]
+    error: str | None = None
+    failed_at: float | None = None
+    failed_instance: str | None = None
+    wall_time: float = 0.0
+    steps: int = 0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.signals["time"]
+
+
+class _Instance:
+    def __init__(self, name: str, file: _FMUFile):
+        self.name = name
+        self.file = file
+        self.messages: list[str] = []
+        self.slave = FMU2Slave(guid=file.md.guid, unzipDirectory=file.dir,
+                               modelIdentifier=file.md.coSimulation.modelIdentifier, instanceName=name)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
+        self.instantiated = False
+        self.k = 1          # steps every k-th plant step
+        self.inputs: list[tuple[str, int | Callable[[float], float]]] = []
+        self.outputs: list[str] = []
+
+    def _log(self, env, instance_name, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        self.messages.append(f"[{label}] {text}")
+        del self.messages[:-20]
+
+    def var(self, name: str, causalities: tuple[str, ...]):
+        v = self.file.vars.get(name)
+        if v is None or v.causality not in causalities:
+            valid = sorted(n for n, x in self.file.vars.items() if x.causality in causalities)
+            kind = "/".join(causalities)
+            raise ScenarioError(f"{self.name} ({self.file.md.modelName}) has no {kind} {name!r}; "
+                                f"valid: {', '.join(valid)}")
+        return v
+
+
+def _split(ref: str) -> tuple[str, str]:
+    if "." not in ref:
+        raise ScenarioError(f"{ref!r} is not of the form instance.variable")
+    inst, var = ref.split(".", 1)
+    return inst, var
+
+
+class Master:
+    """Loads the FMUs of a system, connects them and steps them.
+
+    Parameters
+    ----------
+    system : SystemStructure
+    experiment : Experiment
+    fmu_dir : Path
+        Folder holding ``<FMU name>.fmu``.
+    coupling : str
+        ``"interface_jacobian"`` or ``"zoh"``.
+    """
+
+    def __init__(self, system: SystemStructure, experiment: Experiment, fmu_dir: Path,
+                 coupling: str = "interface_jacobian"):
+        if coupling not in COUPLINGS:
+            raise ScenarioError(f"unknown coupling {coupling!r}; valid: {', '.join(COUPLINGS)}")
+        self.system, self.experiment, self.coupling = system, experiment, coupling
+        self.fmu_dir = Path(fmu_dir)
+        self._check_experiment()
+        self.instances: dict[str, _Instance] = {}
+        for comp in system.components:
+            path = self.fmu_dir / f"{comp.fmu}.fmu"
+            if not path.exists():
+                raise ScenarioError(f"missing FMU {path} for component {comp.name!r}; "
+                                    f"build it with: python build_fmus.py")
+            try:
+                file = _FMUFile.get(path)
+            except Exception as exc:  # a corrupt or foreign file
+                raise ScenarioError(f"invalid FMU {path}: {exc}") from None
+            self.instances[comp.name] = _Instance(comp.name, file)
+        self._plan()
+
+    # --- set-up -------------------------------------------------------------------
+    def _check_experiment(self) -> None:
+        e = self.experiment
+        for key in ("stop_time", "step_size", "start_time"):
+            value = getattr(e, key)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ScenarioError(f"{key} = {value!r} s is not a finite number")
+        if not e.step_size > 0:
+            raise ScenarioError(f"step_size = {e.step_size} s must be > 0 s")
+        if not e.stop_time > e.start_time:
+            raise ScenarioError(f"stop_time = {e.stop_time} s must be after start_time = {e.start_time} s")
+        for name, h in e.steps.items():
+            if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
+                raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")
+
+    def _instance(self, name: str) -> _Instance:
+        inst = self.instances.get(name)
+        if inst is None:
+            raise ScenarioError(f"unknown component {name!r}; valid: {', '.join(self.instances)}")
+        return inst
+
+    def _plan(self) -> None:
+        e = self.experiment
+        # value slots: every output of every instance, plus signal-driven inputs
+        self.slot: dict[str, int] = {}
+        for inst in self.instances.values():
+            for v in inst.file.md.modelVariables:
+                if v.causality == "output":
+                    self.slot[f"{inst.name}.{v.name}"] = len(self.slot)
+        drivers: dict[str, object] = {}
+        for c in self.system.connections:
+            si, sv = _split(c.src)
+            di, dv = _split(c.dst)
+            self._instance(si).var(sv, ("output",))
+            self._instance(di).var(dv, ("input",))
+            if dv in JACOBIAN_INPUTS and self.coupling == "zoh":
+                continue
+            if c.dst in drivers:
+                raise ScenarioError(f"input {c.dst} is driven twice")
+            drivers[c.dst] = self.slot[c.src]
+        self.signal_fns: dict[str, Callable[[float], float]] = {}
+        for target, sig in e.inputs.items():
+            ti, tv = _split(target)
+            self._instance(ti).var(tv, ("input",))
+            if target in drivers:
+                raise ScenarioError(f"input {target} is connected and also driven by a signal")
+            fn = make_signal(sig)
+            self.signal_fns[target] = fn
+            self.slot[target] = len(self.slot)
+            drivers[target] = fn
+        for inst in self.instances.values():
+            inst.inputs = [(k.split(".", 1)[1], d) for k, d in drivers.items() if k.startswith(inst.name + ".")]
+            inst.outputs = [v.name for v in inst.file.md.modelVariables if v.causality == "output"]
+            inst.in_vr = (fmi2ValueReference * len(inst.inputs))(*[inst.file.vars[n].valueReference
+                                                                   for n, _ in inst.inputs])
+            inst.in_val = (fmi2Real * len(inst.inputs))()
+            inst.out_vr = (fmi2ValueReference * len(inst.outputs))(*[inst.file.vars[n].valueReference
+                                                                    for n, _ in [(o, 0) for o in inst.outputs]])
+            inst.out_val = (fmi2Real * len(inst.outputs))()
+            inst.out_slots = [self.slot[f"{inst.name}.{o}"] for o in inst.outputs]
+            inst.in_sources = [d for _, d in inst.inputs]
+        # parameters
+        for comp in self.system.components:
+            inst = self.instances[comp.name]
+            for pname in comp.parameters:
+                inst.var(pname, ("parameter",))
+        # order
+        names = list(self.instances)
+        order = e.order or [names]
+        seen = [n for g in order for n in g]
+        for n in seen:
+            self._instance(n)
+        if sorted(seen) != sorted(names):
+            missing = sorted(set(names) - set(seen))
+            dup = sorted({n for n in seen if seen.count(n) > 1})
+            raise ScenarioError(f"order must list every component once; missing: {missing}, repeated: {dup}")
+        self.groups = [[self.instances[n] for n in g] for g in order]
+        # multi-rate
+        h = e.step_size
+        for name, hi in e.steps.items():
+            inst = self._instance(name)
+            k = hi / h
+            inst.k = int(round(k)) if abs(k - round(k)) < 1e-6 * max(1.0, k) and round(k) >= 1 else 1
+        # recording
+        self.record = list(e.outputs)
+        for ref in self.record:
+            if ref not in self.slot:
+                i, v = _split(ref)
+                self._instance(i).var(v, ("output", "input"))
+                if ref not in self.slot:
+                    # a connected input: record its driver
+                    src = next((c.src for c in self.system.connections if c.dst == ref), None)
+                    if src is None:
+                        raise ScenarioError(f"{ref} is an input that nothing drives; record its source instead")
+        self.units = {}
+        for ref in self.record:
+            i, v = _split(ref)
+            self.units[ref] = self.instances[i].file.vars[v].unit or ""
+
+    def _record_slot(self, ref: str) -> int:
+        if ref in self.slot:
+            return self.slot[ref]
+        src = next(c.src for c in self.system.connections if c.dst == ref)
+        return self.slot[src]
+
+    # --- run ------------------------------------------------------------------------
+    def run(self, progress: Callable[[float], None] | None = None) -> CosimResult:
+        """Initialise, step to ``stop_time`` and free every instance."""
+        e = self.experiment
+        t0, t_end, h = e.start_time, e.stop_time, e.step_size
+        n_steps = int(math.ceil((t_end - t0) / h - 1e-9))
+        grid = [t0 + n * h for n in range(n_steps)] + [t_end]
+        every = 1
+        if e.output_interval:
+            every = max(1, int(round(e.output_interval / h)))
+        rec_slots = [self._record_slot(r) for r in self.record]
+        rows = n_steps // every + 2
+        data = np.full((rows, 1 + len(rec_slots)), np.nan)
+        vals = [0.0] * len(self.slot)
+        row = 0
+        t = t0
+        current = None
+        wall0 = _time.perf_counter()
+        error = failed = None
+        try:
+            current = "instantiate"
+            for inst in self.instances.values():
+                current = inst.name
+                inst.slave.instantiate(callbacks=inst.callbacks, loggingOn=True)
+                inst.instantiated = True
+            for comp in self.system.components:
+                inst = self.instances[comp.name]
+                current = inst.name
+                inst.slave.setupExperiment(startTime=t0)
+                inst.slave.enterInitializationMode()
+                if comp.parameters:
+                    vrs = [inst.file.vars[p].valueReference for p in comp.parameters]
+                    inst.slave.setReal(vrs, [float(x) for x in comp.parameters.values()])
+                sig_inputs = [(n, d) for n, d in inst.inputs if callable(d)]
+                if sig_inputs:
+                    inst.slave.setReal([inst.file.vars[n].valueReference for n, _ in sig_inputs],
+                                       [d(t0) for _, d in sig_inputs])
+            for inst in self.instances.values():
+                current = inst.name
+                inst.slave.exitInitializationMode()
+                self._read(inst, vals)
+            for target, fn in self.signal_fns.items():
+                vals[self.slot[target]] = fn(t0)
+            data[row, 0] = t0
+            data[row, 1:] = [vals[s] for s in rec_slots]
+            row += 1
+            next_report = 0.0
+            for n in range(n_steps):
+                t = grid[n]
+                for target, fn in self.signal_fns.items():
+                    vals[self.slot[target]] = fn(t)
+                for group in self.groups:
+                    active = [inst for inst in group if n % inst.k == 0]
+                    for inst in active:
+                        current = inst.name
+                        src = inst.in_sources
+                        buf = inst.in_val
+                        for i, d in enumerate(src):
+                            buf[i] = vals[d] if not callable(d) else d(t)
+                        if src:
+                            inst.slave.fmi2SetReal(inst.slave.component, inst.in_vr, len(src), buf)
+                    for inst in active:
+                        current = inst.name
+                        hi = grid[min(n + inst.k, n_steps)] - t
+                        inst.slave.fmi2DoStep(inst.slave.component, t, hi, fmi2True)
+                    for inst in active:
+                        current = inst.name
+                        self._read(inst, vals)
+                t = grid[n + 1]
+                if (n + 1) % every == 0 or n + 1 == n_steps:
+                    data[row, 0] = t
+                    data[row, 1:] = [vals[s] for s in rec_slots]
+                    row += 1
+                if progress is not None and (n + 1) / n_steps >= next_report:
+                    progress((n + 1) / n_steps)
+                    next_report += 0.01
+        except FMICallException as exc:
+            inst = self.instances.get(current)
+            log = "; ".join(inst.messages[-3:]) if inst is not None else ""
+            failed = current
+            error = f"{current} failed at t = {t:.9g} s: {exc}" + (f" -- {log}" if log else "")
+        finally:
+            self._free()
+        wall = _time.perf_counter() - wall0
+        names = ["time"] + self.record
+        out = np.zeros(row, dtype=[(nm, "f8") for nm in names])
+        for j, nm in enumerate(names):
+            out[nm] = data[:row, j]
+        units = {"time": "s", **self.units}
+        return CosimResult(out, units, error, t if error else None, failed, wall, n_steps,
+                           meta=dict(coupling=self.coupling, step_size=h, stop_time=t_end))
+
+    def _read(self, inst: _Instance, vals: list[float]) -> None:
+        if inst.outputs:
+            inst.slave.fmi2GetReal(inst.slave.component, inst.out_vr, len(inst.outputs), inst.out_val)
+            for s, v in zip(inst.out_slots, inst.out_val):
+                vals[s] = v
+
+    def _free(self) -> None:
+        for inst in self.instances.values():
+            if not inst.instantiated:
+                continue
+            try:
+                inst.slave.terminate()
+            except Exception:
+                pass
+            try:
+                inst.slave.freeInstance()
+            except Exception:
+                pass
+            inst.instantiated = False

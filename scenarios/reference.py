@@ -1,0 +1,287 @@
+"""Monolithic references: the same physics core integrated as one ODE with ``solve_ivp``.
+
+Every scenario names a reference model (``cho`` or ``kim``).  The model builds
+the physics objects of :mod:`components` from the scenario's component
+parameters (paper defaults plus overrides, exactly as the FMUs get them),
+couples them exactly (no cut, no hold: the valve flow is evaluated at the
+current chamber pressure), and integrates with Radau at tight tolerances.
+Digital controllers are sampled at their exact instants ``k*T_s`` with the
+output held in between; input signals are evaluated continuously.  The run is
+split at every sample instant and every load-profile switch.
+
+:func:`simulate_fixed_step` integrates the same right-hand side with classical
+RK4 at a fixed step (the cheapest honest baseline for ``bench``).
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from components.controllers import PID
+from components.cylinder import DoubleActingCylinder
+from components.gear_motor import GearMotor
+from components.interfaces import FlowPort, RotationalLoadPort
+from components.loads import RotationalLoad, TranslationalLoad
+from components.parameters import ParameterSet, paper_values
+from components.pressure_valve import ProportionalPressureValve
+from components.servovalve import Servovalve
+
+from .catalogue import ResolvedScenario
+from .model import ScenarioError
+from .signals import make_signal
+
+
+def component_parameters(resolved: ResolvedScenario, instance: str) -> ParameterSet:
+    """Paper defaults of an instance's FMU with the scenario's overrides applied."""
+    comp = resolved.system.component(instance)
+    module = importlib.import_module(f"components.adapters.{comp.fmu}")
+    cls = getattr(module, comp.fmu)
+    values = paper_values(*cls.DEFAULTS, cls.PARAMETERS)
+    values.update(comp.parameters)
+    return ParameterSet(cls.PARAMETERS, values, owner=instance)
+
+
+@dataclass
+class ReferenceResult:
+    signals: np.ndarray
+    nfev: int = 0
+
+
+class _Base:
+    """Shared driver: segments between samples/events, controller hold, recording."""
+
+    command_input: str = ""     # "instance.input" driven by the controller or a signal
+
+    def __init__(self, resolved: ResolvedScenario):
+        self.resolved = resolved
+        self.exp = resolved.experiment
+        names = [c.name for c in resolved.system.components]
+        self.controller = None
+        self.measured = None
+        if "controller" in names:
+            comp = resolved.system.component("controller")
+            if comp.fmu == "PIDController":
+                self.controller = PID(component_parameters(resolved, "controller"))
+            else:
+                self.controller = self.make_controller(comp.fmu)
+            src = [c.src for c in resolved.system.connections if c.dst.startswith("controller.")]
+            self.controller_inputs = {c.dst.split(".", 1)[1]: c.src for c in resolved.system.connections
+                                      if c.dst.startswith("controller.")}
+            if not src:
+                raise ScenarioError("controller has no connected measurement")
+        self.signals = {k: make_signal(s) for k, s in self.exp.inputs.items()}
+        self.u_held = 0.0
+
+    def make_controller(self, fmu: str):
+        raise ScenarioError(f"the {type(self).__name__} reference has no model of controller {fmu}")
+
+    # subclasses: x0(), rhs(t, x, u), values(t, x, u) -> dict, events()
+    def command(self, t: float) -> float:
+        if self.controller is not None:
+            return self.u_held
+        fn = self.signals.get(self.command_input)
+        return fn(t) if fn is not None else 0.0
+
+    def sample_controller(self, t: float, x) -> None:
+        vals = self.values(t, x, self.u_held)
+        inputs = {}
+        for name, src in self.controller_inputs.items():
+            inputs[name] = vals[src]
+        for target, fn in self.signals.items():
+            if target.startswith("controller."):
+                inputs[target.split(".", 1)[1]] = fn(t)
+        self.u_held = self.controller.sample(inputs)
+
+    def breakpoints(self) -> list[float]:
+        t0, t1 = self.exp.start_time, self.exp.stop_time
+        pts = {t0, t1}
+        if self.controller is not None:
+            ts = self.controller.clock.ts
+            k = 0
+            while t0 + k * ts < t1 - 1e-12:
+                pts.add(t0 + k * ts)
+                k += 1
+        for te in self.events():
+            if t0 < te < t1:
+                pts.add(te)
+        return sorted(pts)
+
+    def events(self) -> list[float]:
+        return []
+
+    def _record_grid(self) -> np.ndarray:
+        e = self.exp
+        dt = e.output_interval or e.step_size
+        n = int(math.ceil((e.stop_time - e.start_time) / dt - 1e-9))
+        return np.minimum(e.start_time + dt * np.arange(n + 1), e.stop_time)
+
+    def simulate(self, rtol: float = 1e-9, method: str = "Radau") -> ReferenceResult:
+        """Integrate from start to stop time; record ``experiment.outputs`` on the output grid."""
+        grid = self._record_grid()
+        pts = self.breakpoints()
+        samples = set(self.breakpoints_samples())
+        x = np.asarray(self.x0(), dtype=float)
+        rec = {r: np.full(grid.size, np.nan) for r in self.exp.outputs}
+        nfev = 0
+        # held signals are recorded as the co-simulation does: at a sample instant the row shows the
+        # value held *before* it (left limit), the new sample shows from the next row on
+        vals = self.values(grid[0], x, self.u_held if self.controller is not None else self.command(grid[0]))
+        for r in rec:
+            rec[r][0] = vals[r]
+        gi = 1
+        for a, b in zip(pts[:-1], pts[1:]):
+            if a in samples:
+                self.sample_controller(a, x)
+            u_seg = self.u_held
+            mask = (grid > a + 1e-12) & (grid <= b + 1e-12)
+            t_rec = np.clip(grid[mask], a, b)
+            t_eval = np.append(t_rec, b) if (t_rec.size == 0 or t_rec[-1] < b) else t_rec
+
+            def f(t, y):
+                return self.rhs(t, y, self.command(t) if self.controller is None else u_seg)
+
+            sol = solve_ivp(f, (a, b), x, method=method, rtol=rtol, atol=self.atol(), t_eval=t_eval)
+            if not sol.success:
+                raise RuntimeError(f"reference integration failed at t = {a}: {sol.message}")
+            nfev += sol.nfev
+            for j in range(t_rec.size):
+                t = sol.t[j]
+                vals = self.values(t, sol.y[:, j], self.command(t) if self.controller is None else u_seg)
+                for r in rec:
+                    rec[r][gi + j] = vals[r]
+            gi += t_rec.size
+            x = sol.y[:, -1]
+        out = np.zeros(grid.size, dtype=[("time", "f8")] + [(r, "f8") for r in rec])
+        out["time"] = grid
+        for r, v in rec.items():
+            out[r] = v
+        return ReferenceResult(out, nfev)
+
+    def breakpoints_samples(self) -> list[float]:
+        if self.controller is None:
+            return []
+        t0, t1, ts = self.exp.start_time, self.exp.stop_time, self.controller.clock.ts
+        return [t0 + k * ts for k in range(int(math.ceil((t1 - t0) / ts - 1e-9)))]
+
+
+class ChoReference(_Base):
+    """Valve + cylinder + translational load (+ PID): state ``(x_s, v_s, p_A, p_B, y, v)``."""
+
+    command_input = "valve.v_i"
+
+    def __init__(self, resolved: ResolvedScenario):
+        super().__init__(resolved)
+        self.valve = ProportionalPressureValve(component_parameters(resolved, "valve"))
+        self.cyl = DoubleActingCylinder(component_parameters(resolved, "cylinder"))
+        self.load = TranslationalLoad(component_parameters(resolved, "load"))
+
+    def x0(self):
+        return [0.0, 0.0, *self.cyl.initial_state()]
+
+    def atol(self):
+        return np.array([1e-12, 1e-9, 1.0, 1.0, 1e-12, 1e-9])
+
+    def rhs(self, t, x, v_i):
+        x_s, v_s, pa, pb, y, v = x
+        fl = self.valve.flows(x_s, pa, pb)
+        dxs, dvs = self.valve.spool_rhs((x_s, v_s), v_i, pa, pb)
+        port = self.load.port(y, v)
+        f, _ = self.cyl.rhs((pa, pb, y, v), 0.0, FlowPort(fl.q_a, 0.0, pa), FlowPort(fl.q_b, 0.0, pb), port)
+        return [dxs, dvs, f[0], f[1], f[2], f[3]]
+
+    def values(self, t, x, v_i):
+        x_s, v_s, pa, pb, y, v = x
+        out = {"valve.x_s": x_s, "valve.v_s": v_s, "valve.v_i": v_i, "cylinder.p_A": pa, "cylinder.p_B": pb,
+               "cylinder.p_L": pa - pb, "cylinder.y": y, "cylinder.v": v,
+               "cylinder.F": self.cyl.actuator_force((pa, pb, y, v)), "load.F_load": self.load.force(y, v),
+               "controller.u": v_i}
+        fn = self.signals.get("controller.r")
+        if fn is not None:
+            out["controller.r"] = fn(t)
+        return out
+
+
+class KimReference(_Base):
+    """Servovalve + gear motor + rotational load (+ controller): state ``(x_v, omega, P_L, theta)``."""
+
+    command_input = "servovalve.u"
+
+    def __init__(self, resolved: ResolvedScenario):
+        super().__init__(resolved)
+        self.valve = Servovalve(component_parameters(resolved, "servovalve"))
+        self.motor = GearMotor(component_parameters(resolved, "motor"))
+        self.load = RotationalLoad(component_parameters(resolved, "load"))
+
+    def make_controller(self, fmu: str):
+        from components import kim_controller
+        return kim_controller.build_from_parameters(component_parameters(self.resolved, "controller"))
+
+    def x0(self):
+        return [self.valve.params.initial_spool, *self.motor.initial_state()]
+
+    def atol(self):
+        return np.array([1e-10, 1e-7, 1e-1, 1e-7])
+
+    def events(self):
+        p = self.load.params
+        return [p.step_on, p.step_off]
+
+    def rhs(self, t, x, u):
+        x_v, w, p, th = x
+        q, _, _ = self.valve.flow(x_v, p)
+        load = self.load.port(t, w)
+        d = self.motor.rhs((w, p, th), 0.0, FlowPort(q, 0.0, p), RotationalLoadPort(load.torque, 0.0, load.inertia, w))
+        return [self.valve.spool_rate(x_v, u), d[0], d[1], d[2]]
+
+    def values(self, t, x, u):
+        x_v, w, p, th = x
+        out = {"servovalve.x_v": x_v, "servovalve.u": u, "motor.omega": w, "motor.p_L": p, "motor.theta": th,
+               "motor.torque": self.motor.dm * p, "load.T_L": self.load.torque(t, w), "controller.u": u}
+        fn = self.signals.get("controller.r")
+        if fn is not None:
+            out["controller.r"] = fn(t)
+        return out
+
+
+REFERENCES = {"cho": ChoReference, "kim": KimReference}
+
+
+def reference_model(resolved: ResolvedScenario) -> _Base:
+    name = resolved.scenario.reference
+    if name not in REFERENCES:
+        raise ScenarioError(f"scenario {resolved.scenario.name} has no monolithic reference (reference={name!r})")
+    return REFERENCES[name](resolved)
+
+
+def simulate_reference(resolved: ResolvedScenario, rtol: float = 1e-9) -> ReferenceResult:
+    """Monolithic Radau solution of a resolved scenario."""
+    return reference_model(resolved).simulate(rtol=rtol)
+
+
+def simulate_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:
+    """The same monolithic ODE with classical RK4 at fixed step ``h`` (benchmark baseline).
+
+    Returns the final state; records nothing (the baseline is timed, not compared).
+    """
+    model = reference_model(resolved)
+    pts = model.breakpoints()
+    samples = set(model.breakpoints_samples())
+    x = [float(v) for v in model.x0()]
+    for a, b in zip(pts[:-1], pts[1:]):
+        if a in samples:
+            model.sample_controller(a, x)
+        n = max(1, int(math.ceil((b - a) / h - 1e-9)))
+        dt = (b - a) / n
+        for i in range(n):
+            t = a + i * dt
+            u = model.command(t)
+            k1 = model.rhs(t, x, u)
+            k2 = model.rhs(t + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k1)], u)
+            k3 = model.rhs(t + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k2)], u)
+            k4 = model.rhs(t + dt, [xi + dt * ki for xi, ki in zip(x, k3)], u)
+            x = [xi + dt / 6.0 * (p + 2 * q + 2 * r + s) for xi, p, q, r, s in zip(x, k1, k2, k3, k4)]
+    return np.asarray(x)
