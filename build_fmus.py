@@ -43,7 +43,8 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "V": dict(kg=1, m=2, s=-3, A=-1), "A": dict(A=1), "A/V": dict(kg=-1, m=-2, s=3, A=2),
     "rad": {}, "rad/s": dict(s=-1), "N.m": dict(kg=1, m=2, s=-2), "N.m.s/rad": dict(kg=1, m=2, s=-1),
     "N.m.s2/rad2": dict(kg=1, m=2), "N.m.s3/rad3": dict(kg=1, m=2, s=1), "kg.m2": dict(kg=1, m=2),
-    "m3/rad": dict(m=3), "1": {},
+    "m3/rad": dict(m=3), "1": {}, "rad/s2": dict(s=-2), "rad/s3": dict(s=-3),
+    "rad/s4": dict(s=-4),
 }
 
 

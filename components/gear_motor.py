@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from .hydraulics import signed_power
-from .integrators import rk4_step, substeps
+from .integrators import substeps
 from .interfaces import FlowPort, RotationalLoadPort
 from .parameters import ParamSpec, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
@@ -81,19 +81,51 @@ class GearMotor:
         th = math.tanh(w / self.ws)
         return self.b0 + 2.0 * self.b1 * abs(w) + 3.0 * self.b2 * w * w + self.tc * (1.0 - th * th) / self.ws
 
+    def friction_curvature(self, w: float) -> float:
+        """Second derivative of ``T_f`` with respect to omega."""
+        th = math.tanh(w / self.ws)
+        sgn = 1.0 if w >= 0.0 else -1.0
+        return 2.0 * self.b1 * sgn + 6.0 * self.b2 * w - 2.0 * self.tc * th * (1.0 - th * th) / self.ws ** 2
+
+    def leakage_speed_slope(self, w: float, p: float) -> float:
+        """Derivative of the leakage flow with respect to omega [m^3/rad]."""
+        g, _ = signed_power(p, self.n, self.pr)
+        return self.c1 * (1.0 if w >= 0.0 else -1.0) * g
+
     def leakage(self, w: float, p: float) -> tuple[float, float]:
         """Leakage flow ``(C_0 + C_1|w|) g(P_L)`` [m^3/s] and its slope dQ/dP_L, eqs. (6), (7)."""
         g, dg = signed_power(p, self.n, self.pr)
         c = self.c0 + self.c1 * abs(w)
         return c * g, c * dg
 
+    def derivative_function(self, q: FlowPort, load: RotationalLoadPort):
+        """``f(omega, P_L, tau) -> (omega', P_L')`` for one step's port supplies (eqs. 4, 7, 8).
+
+        All constants are bound once so the RK4 stages cost only arithmetic.
+        """
+        dm, kp, jt = self.dm, self.kp, self.jm + load.inertia
+        b0, b1, b2, tc, ws = self.b0, self.b1, self.b2, self.tc, self.ws
+        c0, c1, pr2, e = self.c0, self.c1, self.pr * self.pr, 0.5 * (self.n - 1.0)
+        qs, qt = q.dq_dp, q.dq_dt
+        q0 = q.q - qs * q.p_lin
+        bl = load.damping
+        t0 = load.torque - bl * load.omega_lin
+        tanh = math.tanh
+
+        def f(w: float, p: float, tau: float) -> tuple[float, float]:
+            aw = abs(w)
+            friction = w * (b0 + b1 * aw + b2 * w * w) + (tc * tanh(w / ws) if tc else 0.0)
+            leak = (c0 + c1 * aw) * p * (p * p + pr2) ** e
+            dw = (dm * p - friction - t0 - bl * w) / jt
+            dp = kp * (q0 + qs * p + qt * tau - dm * w - leak)
+            return dw, dp
+
+        return f
+
     def rhs(self, x, tau: float, q: FlowPort, load: RotationalLoadPort) -> list[float]:
         """``d(omega, P_L, theta)/dt`` with the linearised valve supply and load."""
-        w, p = x[0], x[1]
-        leak, _ = self.leakage(w, p)
-        dw = (self.dm * p - self.friction(w) - load.torque_at(w)) / (self.jm + load.inertia)
-        dp = self.kp * (q.flow(p, tau) - self.dm * w - leak)
-        return [dw, dp, w]
+        dw, dp = self.derivative_function(q, load)(x[0], x[1], tau)
+        return [dw, dp, x[0]]
 
     def stiffness_estimate(self, x, q: FlowPort, load: RotationalLoadPort) -> float:
         """Bound on the local eigenvalue magnitudes [1/s], to choose stable RK4 sub-steps."""
@@ -110,11 +142,17 @@ class GearMotor:
         lam = self.stiffness_estimate(x, q, load)
         h_lim = min(self.h_max, RK4_STEP_LIMIT / lam) if lam > 0.0 else self.h_max
         n, dt = substeps(h, h_lim)
-        state = list(x)
-
-        def f(s, tau):
-            return self.rhs(s, tau, q, load)
-
+        f = self.derivative_function(q, load)
+        w, p, th = x
+        half = 0.5 * dt
         for i in range(n):
-            state = rk4_step(f, state, i * dt, dt)
-        return state
+            tau = i * dt
+            a1, b1 = f(w, p, tau)
+            a2, b2 = f(w + half * a1, p + half * b1, tau + half)
+            a3, b3 = f(w + half * a2, p + half * b2, tau + half)
+            a4, b4 = f(w + dt * a3, p + dt * b3, tau + dt)
+            # theta' = omega, integrated with the same stages
+            th += dt / 6.0 * (w + 2.0 * (w + half * a1) + 2.0 * (w + half * a2) + (w + dt * a3))
+            w += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            p += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        return [w, p, th]

@@ -61,7 +61,7 @@ def load_scenario(name: str) -> Scenario:
     params = {}
     for pname, p in raw.get("parameters", {}).items():
         params[pname] = ScenarioParameter(pname, float(p["default"]), p.get("unit", ""), p.get("description", ""),
-                                          tuple(p.get("targets", ())))
+                                          tuple(p.get("targets", ())), tuple(p.get("choices", ())))
     inputs = {}
     for target, sig in raw.get("inputs", {}).items():
         sig = dict(sig)
@@ -113,10 +113,19 @@ def parse_value(key: str, text: Any) -> Any:
     return v
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
 def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
     """``(key, default, unit, description)`` of the scenario's named settings."""
     e = scenario.experiment
-    rows = [(p.name, f"{p.default:g}", p.unit, p.description) for p in scenario.parameters.values()]
+    rows = [(p.name, p.choices[int(p.default)] if p.choices else f"{p.default:g}", p.unit, p.description)
+            for p in scenario.parameters.values()]
     rows += [("stop_time", f"{e.stop_time:g}", "s", "end of the run"),
              ("step_size", f"{e.step_size:g}", "s", "plant communication step"),
              ("coupling", "interface_jacobian", "", "interface_jacobian | zoh")]
@@ -134,7 +143,14 @@ def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = No
     comp_names = [c.name for c in scenario.system.components]
     fmu_params: dict[str, dict[str, float]] = {}
     for key, raw in (overrides or {}).items():
+        param = scenario.parameters.get(key)
+        if param is not None and param.choices and isinstance(raw, str) and not _is_number(raw):
+            if raw not in param.choices:
+                raise ScenarioError(f"{key}={raw!r}: valid: {', '.join(param.choices)}")
+            raw = param.choices.index(raw)
         value = parse_value(key, raw)
+        if param is not None and param.choices and value not in range(len(param.choices)):
+            raise ScenarioError(f"{key}={raw!r}: valid: {', '.join(param.choices)} (or 0..{len(param.choices) - 1})")
         if key in values:
             values[key] = value
         elif key in EXPERIMENT_KEYS:

@@ -231,6 +231,10 @@ class Master:
                                                                     for n, _ in [(o, 0) for o in inst.outputs]])
             inst.out_val = (fmi2Real * len(inst.outputs))()
             inst.out_slots = [self.slot[f"{inst.name}.{o}"] for o in inst.outputs]
+            # FMPy's typed ctypes functions, called directly: the status is checked here
+            inst.c_set = inst.slave._functions["fmi2SetReal"]
+            inst.c_get = inst.slave._functions["fmi2GetReal"]
+            inst.c_step = inst.slave._functions["fmi2DoStep"]
             inst.in_sources = [d for _, d in inst.inputs]
         # parameters
         for comp in self.system.components:
@@ -323,29 +327,37 @@ class Master:
             data[row, 1:] = [vals[s] for s in rec_slots]
             row += 1
             next_report = 0.0
+            signal_slots = [(self.slot[target], fn) for target, fn in self.signal_fns.items()]
+            rec_every = every
             for n in range(n_steps):
                 t = grid[n]
-                for target, fn in self.signal_fns.items():
-                    vals[self.slot[target]] = fn(t)
+                for slot, fn in signal_slots:
+                    vals[slot] = fn(t)
                 for group in self.groups:
-                    active = [inst for inst in group if n % inst.k == 0]
+                    active = group if all(inst.k == 1 for inst in group) else [
+                        inst for inst in group if n % inst.k == 0]
                     for inst in active:
                         current = inst.name
-                        src = inst.in_sources
                         buf = inst.in_val
-                        for i, d in enumerate(src):
-                            buf[i] = vals[d] if not callable(d) else d(t)
-                        if src:
-                            inst.slave.fmi2SetReal(inst.slave.component, inst.in_vr, len(src), buf)
+                        i = 0
+                        for d in inst.in_sources:
+                            buf[i] = vals[d] if d.__class__ is int else d(t)
+                            i += 1
+                        if i:
+                            status = inst.c_set(inst.slave.component, inst.in_vr, i, buf)
+                            if status > 1:
+                                raise FMICallException("fmi2SetReal", status)
                     for inst in active:
                         current = inst.name
-                        hi = grid[min(n + inst.k, n_steps)] - t
-                        inst.slave.fmi2DoStep(inst.slave.component, t, hi, fmi2True)
+                        hi = grid[n + inst.k if n + inst.k < n_steps else n_steps] - t
+                        status = inst.c_step(inst.slave.component, t, hi, fmi2True)
+                        if status > 1:
+                            raise FMICallException("fmi2DoStep", status)
                     for inst in active:
                         current = inst.name
                         self._read(inst, vals)
                 t = grid[n + 1]
-                if (n + 1) % every == 0 or n + 1 == n_steps:
+                if (n + 1) % rec_every == 0 or n + 1 == n_steps:
                     data[row, 0] = t
                     data[row, 1:] = [vals[s] for s in rec_slots]
                     row += 1
@@ -370,7 +382,9 @@ class Master:
 
     def _read(self, inst: _Instance, vals: list[float]) -> None:
         if inst.outputs:
-            inst.slave.fmi2GetReal(inst.slave.component, inst.out_vr, len(inst.outputs), inst.out_val)
+            status = inst.c_get(inst.slave.component, inst.out_vr, len(inst.outputs), inst.out_val)
+            if status > 1:
+                raise FMICallException("fmi2GetReal", status)
             for s, v in zip(inst.out_slots, inst.out_val):
                 vals[s] = v
 

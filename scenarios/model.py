@@ -60,6 +60,7 @@ class ScenarioParameter:
     unit: str
     description: str
     targets: tuple[str, ...] = ()   #: "instance.parameter" it sets (may be empty: used by signals)
+    choices: tuple[str, ...] = ()   #: names accepted for the values 0, 1, 2 ...
 
 
 @dataclass

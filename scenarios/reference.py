@@ -24,9 +24,10 @@ from scipy.integrate import solve_ivp
 from components.controllers import PID
 from components.cylinder import DoubleActingCylinder
 from components.gear_motor import GearMotor
+from components.integrators import rk4_step
 from components.interfaces import FlowPort, RotationalLoadPort
 from components.loads import RotationalLoad, TranslationalLoad
-from components.parameters import ParameterSet, paper_values
+from components.parameters import ParameterSet
 from components.pressure_valve import ProportionalPressureValve
 from components.servovalve import Servovalve
 
@@ -40,7 +41,7 @@ def component_parameters(resolved: ResolvedScenario, instance: str) -> Parameter
     comp = resolved.system.component(instance)
     module = importlib.import_module(f"components.adapters.{comp.fmu}")
     cls = getattr(module, comp.fmu)
-    values = paper_values(*cls.DEFAULTS, cls.PARAMETERS)
+    values = cls.default_values()
     values.update(comp.parameters)
     return ParameterSet(cls.PARAMETERS, values, owner=instance)
 
@@ -217,8 +218,8 @@ class KimReference(_Base):
         self.load = RotationalLoad(component_parameters(resolved, "load"))
 
     def make_controller(self, fmu: str):
-        from components import kim_controller
-        return kim_controller.build_from_parameters(component_parameters(self.resolved, "controller"))
+        from components.kim_controller import StateFeedback
+        return StateFeedback(component_parameters(self.resolved, "controller"))
 
     def x0(self):
         return [self.valve.params.initial_spool, *self.motor.initial_state()]
@@ -279,9 +280,5 @@ def simulate_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:
         for i in range(n):
             t = a + i * dt
             u = model.command(t)
-            k1 = model.rhs(t, x, u)
-            k2 = model.rhs(t + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k1)], u)
-            k3 = model.rhs(t + 0.5 * dt, [xi + 0.5 * dt * ki for xi, ki in zip(x, k2)], u)
-            k4 = model.rhs(t + dt, [xi + dt * ki for xi, ki in zip(x, k3)], u)
-            x = [xi + dt / 6.0 * (p + 2 * q + 2 * r + s) for xi, p, q, r, s in zip(x, k1, k2, k3, k4)]
+            x = rk4_step(lambda y, tt: model.rhs(tt, y, u), x, t, dt)
     return np.asarray(x)

@@ -14,4 +14,5 @@ FMU_NAMES = (
     "GearMotor",
     "RotationalLoad",
     "PIDController",
+    "StateFeedbackController",
 )

@@ -18,6 +18,7 @@ or in ``build_fmus.py``:
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any, NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
@@ -59,7 +60,7 @@ class HydroSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
-        defaults = paper_values(*self.DEFAULTS, self.PARAMETERS) if self.PARAMETERS else {}
+        defaults = self.default_values()
         for spec in self.PARAMETERS:
             setattr(self, spec.name, defaults[spec.name])
             self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter,
@@ -76,6 +77,11 @@ class HydroSlave(Fmi2Slave):
                                         initial=Fmi2Initial.calculated, description=var.description))
         self.time = 0.0
         self.physics = None
+
+    @classmethod
+    def default_values(cls) -> dict[str, float]:
+        """Start values of the parameters: the paper file's section ``DEFAULTS``."""
+        return paper_values(*cls.DEFAULTS, cls.PARAMETERS) if cls.PARAMETERS else {}
 
     # --- metadata for build_fmus.py ---------------------------------------
     @classmethod
@@ -118,6 +124,16 @@ class HydroSlave(Fmi2Slave):
         raise FMUInputError(message)
 
     def _check_finite(self, variables: tuple[Var, ...], what: str) -> None:
+        if not variables:
+            return
+        getter = self.__dict__.get(f"_get_{what}")
+        if getter is None:
+            getter = operator.attrgetter(*(v.name for v in variables))
+            self.__dict__[f"_get_{what}"] = getter
+        values = getter(self)
+        # one sum is finite exactly when every term is (NaN and Inf propagate, overflow is caught too)
+        if math.isfinite(math.fsum(values) if len(variables) > 1 else values):
+            return
         for var in variables:
             value = getattr(self, var.name)
             if not math.isfinite(value):
@@ -145,6 +161,22 @@ class HydroSlave(Fmi2Slave):
         self.time = current_time + step_size
         self._check_finite(self.OUTPUTS, "output")
         return True
+
+    # --- variable access (pythonfmu's generic versions check types per value) ------
+    def _names(self) -> list[str]:
+        names = self.__dict__.get("_vr_names")
+        if names is None:
+            names = self._vr_names = [v.name for v in self.vars.values()]
+        return names
+
+    def get_real(self, vrs):
+        names = self._names()
+        return [getattr(self, names[vr]) for vr in vrs]
+
+    def set_real(self, vrs, values):
+        names = self._names()
+        for vr, value in zip(vrs, values):
+            setattr(self, names[vr], value)
 
     # --- FMU state -------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
