@@ -13,7 +13,11 @@ where pythonfmu 0.7 leaves gaps:
   InitialUnknowns for the calculated outputs (pythonfmu writes neither, and
   ``fmpy validate`` rejects the FMU without the latter);
 * get/set and serialisation of the FMU state are declared (the adapters save
-  their internal physics state with the registered variables).
+  their internal physics state with the registered variables);
+* on Linux a small C layer (components/native/fmi2_guard.c, compiled here with
+  the system C compiler) sits in front of pythonfmu's library: a failing call
+  returns fmi2Error instead of fmi2Fatal and the instance refuses further calls
+  instead of corrupting the host process.
 """
 from __future__ import annotations
 
@@ -107,19 +111,51 @@ def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> byte
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-def rewrite_fmu(fmu: Path, table: dict[str, dict]) -> None:
-    """Replace modelDescription.xml inside ``fmu`` by its completed version."""
+GUARD_SOURCE = ROOT / "components" / "native" / "fmi2_guard.c"
+PYTHONFMU_LIB = "pythonfmu-export.so"
+
+
+def compile_guard(workdir: Path) -> Path | None:
+    """Compile the fmi2Error guard layer (components/native/fmi2_guard.c); None if no C compiler."""
+    import fmpy
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None or not sys.platform.startswith("linux"):
+        return None
+    out = workdir / "fmi2_guard.so"
+    include = Path(fmpy.__file__).parent / "c-code"
+    import subprocess
+
+    proc = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-o", str(out), str(GUARD_SOURCE), f"-I{include}", "-ldl"],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"warning: could not compile the fmi2Error guard ({proc.stderr.strip()[:200]}); "
+              f"FMUs keep pythonfmu's plain binary", file=sys.stderr)
+        return None
+    return out
+
+
+def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None) -> None:
+    """Replace modelDescription.xml inside ``fmu`` by its completed version; insert the guard layer.
+
+    With ``guard``, ``binaries/linux64/<id>.so`` becomes the guard and pythonfmu's
+    library moves beside it as ``pythonfmu-export.so``.
+    """
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = complete_model_description(data, table)
+            if guard is not None and item.filename.startswith("binaries/linux64/") and item.filename.endswith(".so"):
+                zout.writestr("binaries/linux64/" + PYTHONFMU_LIB, data)
+                zout.write(guard, item.filename)
+                continue
             zout.writestr(item, data)
     tmp.replace(fmu)
 
 
-def build_one(name: str, dest: Path) -> Path:
+def build_one(name: str, dest: Path, guard: Path | None = None) -> Path:
     """Build ``dest/<name>.fmu`` from ``components/adapters/<name>.py``."""
     from pythonfmu.builder import FmuBuilder
 
@@ -136,7 +172,7 @@ def build_one(name: str, dest: Path) -> Path:
         fmu = FmuBuilder.build_FMU(script, dest=dest, project_files=[pkg],
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     fmu = Path(fmu)
-    rewrite_fmu(fmu, table)
+    rewrite_fmu(fmu, table, guard)
     return fmu
 
 
@@ -146,10 +182,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="output folder (default: fmus/)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     args = parser.parse_args(argv)
-    for name in args.names or FMU_NAMES:
-        fmu = build_one(name, args.dest)
-        if not args.quiet:
-            print(f"built {fmu}")
+    with tempfile.TemporaryDirectory(prefix="hydroservo_guard_") as tmp:
+        guard = compile_guard(Path(tmp))
+        for name in args.names or FMU_NAMES:
+            fmu = build_one(name, args.dest, guard)
+            if not args.quiet:
+                print(f"built {fmu}" + ("" if guard else " (without the fmi2Error guard)"))
     return 0
 
 

@@ -1,0 +1,13 @@
+"""Scenario runner: FMPy co-simulation of the HydroServo FMUs.
+
+* :func:`run` -- run a scenario by name with overrides, get a result with named signals;
+* :mod:`scenarios.master` -- the co-simulation master on FMPy's ``FMU2Slave``;
+* :mod:`scenarios.catalogue` -- experiment files and ``--set`` overrides;
+* :mod:`scenarios.ssp` -- SystemStructure.ssd reading/writing;
+* :mod:`scenarios.reference` -- monolithic ``solve_ivp`` references;
+* :mod:`scenarios.bench` -- co-simulation cost against a monolithic RK4 baseline.
+"""
+from .model import ScenarioError
+from .run import run
+
+__all__ = ["run", "ScenarioError"]

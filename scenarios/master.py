@@ -111,6 +111,7 @@ class _Instance:
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         self.instantiated = False
+        self.failed = False
         self.k = 1          # steps every k-th plant step
         self.inputs: list[tuple[str, int | Callable[[float], float]]] = []
         self.outputs: list[str] = []
@@ -364,11 +365,17 @@ class Master:
                 if progress is not None and (n + 1) / n_steps >= next_report:
                     progress((n + 1) / n_steps)
                     next_report += 0.01
+            if progress is not None:
+                progress(1.0)
         except FMICallException as exc:
             inst = self.instances.get(current)
-            log = "; ".join(inst.messages[-3:]) if inst is not None else ""
             failed = current
-            error = f"{current} failed at t = {t:.9g} s: {exc}" + (f" -- {log}" if log else "")
+            reason = ""
+            if inst is not None:
+                inst.failed = True
+                errors = [m for m in inst.messages if m.startswith("[error]") and "Fatal py" not in m]
+                reason = errors[0][len("[error] "):] if errors else "; ".join(inst.messages[-2:])
+            error = f"{current} failed at t = {t:.9g} s in {exc.function}" + (f": {reason}" if reason else "")
         finally:
             self._free()
         wall = _time.perf_counter() - wall0
@@ -392,10 +399,11 @@ class Master:
         for inst in self.instances.values():
             if not inst.instantiated:
                 continue
-            try:
-                inst.slave.terminate()
-            except Exception:
-                pass
+            if not inst.failed:   # FMI: after an error only fmi2FreeInstance (or fmi2Reset) may follow
+                try:
+                    inst.slave.terminate()
+                except Exception:
+                    pass
             try:
                 inst.slave.freeInstance()
             except Exception:

@@ -1,0 +1,229 @@
+/*
+ * fmi2_guard.c -- a thin FMI 2.0 co-simulation layer in front of pythonfmu's library.
+ *
+ * pythonfmu 0.7 turns every Python exception into fmi2Fatal and then releases
+ * Python objects it releases again on a later fmi2Terminate, which corrupts the
+ * host process.  This layer, built by build_fmus.py as binaries/<platform>/<id>.so
+ * with pythonfmu's library next to it as pythonfmu-export.so, forwards every call
+ * and
+ *   - reports a failed call as fmi2Error (the FMU's log message says why), which is
+ *     what it is: this instance cannot continue, the process and other instances can;
+ *   - after a failure answers every call with fmi2Error without forwarding it, and
+ *     fmi2FreeInstance frees only this layer's record, so no host can trigger the
+ *     double release (the failed Python instance is leaked: a few kB);
+ *   - makes libpython's symbols global when the host has not loaded Python itself
+ *     (a C program, a Modelica or Simulink tool), if it can find libpython.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+typedef struct {
+    fmi2Component inner;
+    int failed;
+    const fmi2CallbackFunctions *cb;
+    char name[256];
+} Guard;
+
+static void *g_lib = NULL;
+
+#define FN(name) static name##TYPE *p_##name = NULL;
+FN(fmi2GetTypesPlatform) FN(fmi2GetVersion) FN(fmi2SetDebugLogging) FN(fmi2Instantiate) FN(fmi2FreeInstance)
+FN(fmi2SetupExperiment) FN(fmi2EnterInitializationMode) FN(fmi2ExitInitializationMode) FN(fmi2Terminate)
+FN(fmi2Reset) FN(fmi2GetReal) FN(fmi2GetInteger) FN(fmi2GetBoolean) FN(fmi2GetString) FN(fmi2SetReal)
+FN(fmi2SetInteger) FN(fmi2SetBoolean) FN(fmi2SetString) FN(fmi2GetFMUstate) FN(fmi2SetFMUstate)
+FN(fmi2FreeFMUstate) FN(fmi2SerializedFMUstateSize) FN(fmi2SerializeFMUstate) FN(fmi2DeSerializeFMUstate)
+FN(fmi2GetDirectionalDerivative) FN(fmi2SetRealInputDerivatives) FN(fmi2GetRealOutputDerivatives)
+FN(fmi2DoStep) FN(fmi2CancelStep) FN(fmi2GetStatus) FN(fmi2GetRealStatus) FN(fmi2GetIntegerStatus)
+FN(fmi2GetBooleanStatus) FN(fmi2GetStringStatus)
+#undef FN
+
+static void ensure_python(void) {
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;   /* host is Python or preloaded it */
+    const char *env = getenv("HYDROSERVO_LIBPYTHON");
+    const char *names[] = {env, "libpython3.13.so.1.0", "libpython3.12.so.1.0", "libpython3.11.so.1.0",
+                           "libpython3.10.so.1.0", "libpython3.so", NULL};
+    for (int i = 0; i < (int)(sizeof(names) / sizeof(names[0])); i++) {
+        if (names[i] && dlopen(names[i], RTLD_NOW | RTLD_GLOBAL)) return;
+    }
+}
+
+static int load(void) {
+    if (g_lib) return 1;
+    Dl_info info;
+    if (!dladdr((void *)&load, &info) || !info.dli_fname) return 0;
+    char path[4096];
+    strncpy(path, info.dli_fname, sizeof(path) - 64);
+    path[sizeof(path) - 64] = '\0';
+    char *slash = strrchr(path, '/');
+    if (slash) slash[1] = '\0'; else path[0] = '\0';
+    strcat(path, "pythonfmu-export.so");
+    ensure_python();
+    g_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!g_lib) return 0;
+#define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
+    LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
+    LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
+    LOAD(fmi2ExitInitializationMode) LOAD(fmi2Terminate) LOAD(fmi2Reset) LOAD(fmi2GetReal) LOAD(fmi2GetInteger)
+    LOAD(fmi2GetBoolean) LOAD(fmi2GetString) LOAD(fmi2SetReal) LOAD(fmi2SetInteger) LOAD(fmi2SetBoolean)
+    LOAD(fmi2SetString) LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate) LOAD(fmi2FreeFMUstate)
+    LOAD(fmi2SerializedFMUstateSize) LOAD(fmi2SerializeFMUstate) LOAD(fmi2DeSerializeFMUstate)
+    LOAD(fmi2GetDirectionalDerivative) LOAD(fmi2SetRealInputDerivatives) LOAD(fmi2GetRealOutputDerivatives)
+    LOAD(fmi2DoStep) LOAD(fmi2CancelStep) LOAD(fmi2GetStatus) LOAD(fmi2GetRealStatus) LOAD(fmi2GetIntegerStatus)
+    LOAD(fmi2GetBooleanStatus) LOAD(fmi2GetStringStatus)
+#undef LOAD
+    return p_fmi2Instantiate != NULL;
+}
+
+static void say(Guard *g, fmi2Status status, const char *msg) {
+    if (g->cb && g->cb->logger) g->cb->logger(g->cb->componentEnvironment, g->name, status, "logStatusError", msg);
+}
+
+static fmi2Status map(Guard *g, fmi2Status s, const char *fn) {
+    if (s == fmi2Fatal || s == fmi2Error) {
+        if (!g->failed) {
+            char msg[320];
+            snprintf(msg, sizeof(msg), "%s failed; this instance is stopped (free or reset it)", fn);
+            say(g, fmi2Error, msg);
+        }
+        g->failed = 1;
+        return fmi2Error;
+    }
+    return s;
+}
+
+#define G ((Guard *)c)
+#define GUARD(fn)                                                                              \
+    if (c == NULL) return fmi2Error;                                                           \
+    if (G->failed) { say(G, fmi2Error, fn ": instance is stopped after an error"); return fmi2Error; }
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    if (!load()) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "cannot load pythonfmu-export.so (is libpython available? see README)");
+        return NULL;
+    }
+    fmi2Component inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
+                                            visible, loggingOn);
+    if (inner == NULL) return NULL;
+    Guard *g = (Guard *)calloc(1, sizeof(Guard));
+    if (!g) { p_fmi2FreeInstance(inner); return NULL; }
+    g->inner = inner;
+    g->cb = functions;
+    strncpy(g->name, instanceName ? instanceName : "", sizeof(g->name) - 1);
+    return g;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (c == NULL) return;
+    /* after a failure pythonfmu has already released the instance's Python objects and would
+       release them again in its destructor: leave that instance alone (a small leak) */
+    if (!G->failed) p_fmi2FreeInstance(G->inner);
+    free(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    GUARD("fmi2SetDebugLogging") return map(G, p_fmi2SetDebugLogging(G->inner, on, n, cat), "fmi2SetDebugLogging");
+}
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
+                               fmi2Real t1) {
+    GUARD("fmi2SetupExperiment") return map(G, p_fmi2SetupExperiment(G->inner, td, tol, t0, sd, t1), "fmi2SetupExperiment");
+}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    GUARD("fmi2EnterInitializationMode")
+    return map(G, p_fmi2EnterInitializationMode(G->inner), "fmi2EnterInitializationMode");
+}
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    GUARD("fmi2ExitInitializationMode")
+    return map(G, p_fmi2ExitInitializationMode(G->inner), "fmi2ExitInitializationMode");
+}
+fmi2Status fmi2Terminate(fmi2Component c) {
+    GUARD("fmi2Terminate") return map(G, p_fmi2Terminate(G->inner), "fmi2Terminate");
+}
+fmi2Status fmi2Reset(fmi2Component c) {
+    GUARD("fmi2Reset") return map(G, p_fmi2Reset(G->inner), "fmi2Reset");
+}
+
+#define GETSET(fn, T)                                                                          \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {     \
+        GUARD(#fn) return map(G, p_##fn(G->inner, vr, nvr, value), #fn);                      \
+    }
+#define SETC(fn, T)                                                                            \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
+        GUARD(#fn) return map(G, p_##fn(G->inner, vr, nvr, value), #fn);                      \
+    }
+GETSET(fmi2GetReal, fmi2Real)
+GETSET(fmi2GetInteger, fmi2Integer)
+GETSET(fmi2GetBoolean, fmi2Boolean)
+GETSET(fmi2GetString, fmi2String)
+SETC(fmi2SetReal, fmi2Real)
+SETC(fmi2SetInteger, fmi2Integer)
+SETC(fmi2SetBoolean, fmi2Boolean)
+SETC(fmi2SetString, fmi2String)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    GUARD("fmi2GetFMUstate") return map(G, p_fmi2GetFMUstate(G->inner, s), "fmi2GetFMUstate");
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    GUARD("fmi2SetFMUstate") return map(G, p_fmi2SetFMUstate(G->inner, s), "fmi2SetFMUstate");
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    GUARD("fmi2FreeFMUstate") return map(G, p_fmi2FreeFMUstate(G->inner, s), "fmi2FreeFMUstate");
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
+    GUARD("fmi2SerializedFMUstateSize")
+    return map(G, p_fmi2SerializedFMUstateSize(G->inner, s, n), "fmi2SerializedFMUstateSize");
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) {
+    GUARD("fmi2SerializeFMUstate") return map(G, p_fmi2SerializeFMUstate(G->inner, s, b, n), "fmi2SerializeFMUstate");
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) {
+    GUARD("fmi2DeSerializeFMUstate")
+    return map(G, p_fmi2DeSerializeFMUstate(G->inner, b, n, s), "fmi2DeSerializeFMUstate");
+}
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dz[], fmi2Real dv[]) {
+    GUARD("fmi2GetDirectionalDerivative")
+    return map(G, p_fmi2GetDirectionalDerivative(G->inner, u, nu, z, nz, dz, dv), "fmi2GetDirectionalDerivative");
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    GUARD("fmi2SetRealInputDerivatives")
+    return map(G, p_fmi2SetRealInputDerivatives(G->inner, vr, nvr, order, value), "fmi2SetRealInputDerivatives");
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    GUARD("fmi2GetRealOutputDerivatives")
+    return map(G, p_fmi2GetRealOutputDerivatives(G->inner, vr, nvr, order, value), "fmi2GetRealOutputDerivatives");
+}
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    GUARD("fmi2DoStep") return map(G, p_fmi2DoStep(G->inner, t, h, noSetPrior), "fmi2DoStep");
+}
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    GUARD("fmi2CancelStep") return map(G, p_fmi2CancelStep(G->inner), "fmi2CancelStep");
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
+    GUARD("fmi2GetStatus") return map(G, p_fmi2GetStatus(G->inner, k, v), "fmi2GetStatus");
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    GUARD("fmi2GetRealStatus") return map(G, p_fmi2GetRealStatus(G->inner, k, v), "fmi2GetRealStatus");
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
+    GUARD("fmi2GetIntegerStatus") return map(G, p_fmi2GetIntegerStatus(G->inner, k, v), "fmi2GetIntegerStatus");
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    GUARD("fmi2GetBooleanStatus") return map(G, p_fmi2GetBooleanStatus(G->inner, k, v), "fmi2GetBooleanStatus");
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
+    GUARD("fmi2GetStringStatus") return map(G, p_fmi2GetStringStatus(G->inner, k, v), "fmi2GetStringStatus");
+}

@@ -1,0 +1,85 @@
+"""``python -m scenarios bench``: co-simulation cost against the cheapest honest baseline.
+
+For each reference scenario, in the same process:
+
+* ``cosim_s`` -- wall time of the FMU co-simulation at the default steps;
+* ``monolithic_s`` -- the same physics core integrated as one ODE by fixed-step
+  RK4 (:func:`scenarios.reference.simulate_fixed_step`) at the plant step, or
+  where that is unstable (the stiff force system: spool pole ~ -1.1e5 1/s,
+  RK4 needs h*|lambda| < 2.78) at the largest stable step, stated;
+* ``ratio`` = cosim_s / monolithic_s and ``rtf`` = simulated s per wall s.
+
+Each timing is the best of ``repeat`` runs.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .catalogue import resolve_scenario
+from .reference import simulate_fixed_step
+from .run import simulate
+
+#: scenario -> (overrides, baseline RK4 step [s] or None for the plant step, why)
+BENCHMARKS = {
+    "velocity_step": ({}, None, "plant step"),
+    "force_step": ({}, 2.0e-5, "largest stable RK4 step below the spool limit 2.5e-5 s"),
+}
+
+
+@dataclass
+class BenchLine:
+    name: str
+    cosim_s: float
+    monolithic_s: float
+    baseline_step: float
+    baseline_note: str
+    sim_time: float
+
+    @property
+    def ratio(self) -> float:
+        return self.cosim_s / self.monolithic_s
+
+    @property
+    def rtf(self) -> float:
+        return self.sim_time / self.cosim_s
+
+    def line(self) -> str:
+        return (f"{self.name}: cosim_s={self.cosim_s:.3f} monolithic_s={self.monolithic_s:.3f} "
+                f"ratio={self.ratio:.2f} rtf={self.rtf:.2f} "
+                f"(baseline RK4 h={self.baseline_step:g} s, {self.baseline_note})")
+
+
+def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchLine:
+    overrides, h_base, note = BENCHMARKS[name]
+    resolved = resolve_scenario(name, overrides)
+    e = resolved.experiment
+    h = h_base or e.step_size
+    cosim = math.inf
+    for _ in range(repeat):
+        r = simulate(resolved, fmu_dir)
+        if r.error:
+            raise RuntimeError(r.error)
+        cosim = min(cosim, r.wall_time)
+    mono = math.inf
+    x_end = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        x_end = simulate_fixed_step(resolve_scenario(name, overrides), h)
+        mono = min(mono, time.perf_counter() - t0)
+    if x_end is None or not np.all(np.isfinite(x_end)):
+        raise RuntimeError(f"{name}: the RK4 baseline is unstable at h = {h:g} s")
+    return BenchLine(name, cosim, mono, h, note, e.stop_time - e.start_time)
+
+
+def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: int = 3) -> list[BenchLine]:
+    lines = []
+    for name in names or list(BENCHMARKS):
+        line = bench_one(name, fmu_dir, repeat)
+        print(line.line(), flush=True)
+        lines.append(line)
+    return lines

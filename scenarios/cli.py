@@ -1,0 +1,105 @@
+"""Command line: ``python -m scenarios {list,run,bench} ...``.
+
+Every error a user can make (unknown scenario, component, variable or
+parameter, malformed value, missing or invalid FMU) ends with exit status 2
+and one line naming what is wrong and the valid choices; an FMU that fails
+mid-run ends with status 1 after the CSV with every row up to the failure has
+been written.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from components.parameters import ParameterError
+
+from .catalogue import load_scenario, scenario_names, settable
+from .model import ScenarioError
+from .run import DEFAULT_FMU_DIR, run_to_files
+
+
+def _parse_sets(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item!r}: expected key=value")
+        key, value = item.split("=", 1)
+        out[key.strip()] = value.strip()
+    return out
+
+
+def cmd_list(args) -> int:
+    for name in scenario_names():
+        sc = load_scenario(name)
+        print(f"{name}: {sc.description}")
+        for key, default, unit, desc in settable(sc):
+            unit_txt = f" [{unit}]" if unit else ""
+            print(f"    {key} = {default}{unit_txt}  {desc}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    overrides = _parse_sets(args.set)
+    out = Path(args.out)
+    result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet)
+    if result.error:
+        print(f"error: {result.error} (rows up to the failure in {out / (args.name + '.csv')})", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"wrote {out / (args.name + '.csv')} and {out / (args.name + '.png')} "
+              f"({result.steps} steps, {result.wall_time:.2f} s wall)")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import BENCHMARKS, main
+
+    names = args.names or None
+    for n in names or []:
+        if n not in BENCHMARKS:
+            raise ScenarioError(f"no benchmark {n!r}; valid: {', '.join(BENCHMARKS)}")
+    main(names, Path(args.fmus), args.repeat)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m scenarios",
+                                description="Co-simulate the HydroServo FMU scenarios with FMPy.")
+    sub = p.add_subparsers(dest="command", required=True)
+    pl = sub.add_parser("list", help="every scenario with its settable parameters",
+                        description="List every scenario with a one-line description and its settable "
+                                    "parameters (units, defaults).")
+    pl.set_defaults(func=cmd_list)
+    pr = sub.add_parser("run", help="run one scenario, write NAME.csv and NAME.png",
+                        description="Run a scenario; write DIR/NAME.csv (time first, SI units; units in "
+                                    "NAME.meta.json) and DIR/NAME.png.")
+    pr.add_argument("name", help="scenario name (see: python -m scenarios list)")
+    pr.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="named parameter, stop_time, step_size, coupling, instance.step or instance.parameter")
+    pr.add_argument("--out", default="out", help="output folder (default: out)")
+    pr.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    pr.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    pr.set_defaults(func=cmd_run)
+    pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
+                        description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
+    pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
+    pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
+    pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")
+    pb.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:   # e.g. piped into head
+        return 0
