@@ -1,0 +1,69 @@
+import pytest
+
+from components.controllers import PID, SampleClock, pid_defaults
+from components.parameters import ParameterError
+
+
+@pytest.mark.parametrize("h", [1e-4, 1e-3, 5e-3, 3e-3, 7e-3])
+def test_sample_instants_do_not_depend_on_the_communication_step(h):
+    ts = 5e-3
+    clock = SampleClock(ts)
+    taken = []
+    t, n = 0.0, 0
+    while t < 0.1 - 1e-12:
+        k = clock.due(t, h)
+        taken += [round(clock.next_instant() - ts * (k - i), 12) for i in range(k)]
+        n += 1
+        t = n * h
+    expected = [round(k * ts, 12) for k in range(len(taken))]
+    assert taken == expected
+    assert len(taken) in (20, 21)
+
+
+def test_sample_clock_rejects_bad_period():
+    with pytest.raises(ParameterError, match="sample_time"):
+        SampleClock(0.0)
+
+
+def test_pid_holds_between_samples_and_samples_on_its_grid():
+    pid = PID(pid_defaults(kp=2.0, ki=0.0, sample_time=1e-3, u_min=-1e9, u_max=1e9))
+    outputs = []
+    for n in range(30):                     # communication step 1e-4, sample period 1e-3
+        t = n * 1e-4
+        y = t                               # the measurement ramps
+        outputs.append(pid.advance(t, 1e-4, {"r": 1.0, "y": y}))
+    for n, u in enumerate(outputs):
+        k = n // 10                         # sample taken at t = k*1e-3
+        assert u == pytest.approx(2.0 * (1.0 - k * 1e-3))
+
+
+def test_pid_discrete_formula():
+    kp, ki, kd, tf, ts = 0.5, 20.0, 0.01, 2e-3, 1e-3
+    pid = PID(pid_defaults(kp=kp, ki=ki, kd=kd, derivative_filter=tf, sample_time=ts, u_min=-1e9, u_max=1e9))
+    errors = [1.0, 0.8, 0.5, 0.1, -0.2]
+    integral, deriv, prev = 0.0, 0.0, None
+    for e in errors:
+        u = pid.sample({"r": e, "y": 0.0})
+        deriv = 0.0 if prev is None else (tf * deriv + kd * (e - prev)) / (tf + ts)
+        assert u == pytest.approx(kp * e + integral + deriv)
+        integral += ki * ts * e
+        prev = e
+
+
+def test_anti_windup_limits_the_integral():
+    free = PID(pid_defaults(kp=0.0, ki=100.0, sample_time=1e-3, u_min=-1e9, u_max=1e9))
+    clamped = PID(pid_defaults(kp=0.0, ki=100.0, sample_time=1e-3, u_min=-1.0, u_max=1.0, tracking_time=1e-3))
+    for _ in range(200):
+        free.sample({"r": 1.0, "y": 0.0})
+        clamped.sample({"r": 1.0, "y": 0.0})
+    assert clamped.u == 1.0
+    assert free.state[0] > 10.0
+    assert clamped.state[0] < 1.2         # tracks the limit instead of winding up
+    for _ in range(3):                    # sign change: leaves saturation at once
+        clamped.sample({"r": -1.0, "y": 0.0})
+    assert clamped.u < 1.0
+
+
+def test_pid_limits_checked():
+    with pytest.raises(ParameterError, match="u_max"):
+        PID(pid_defaults(u_min=1.0, u_max=-1.0))

@@ -1,0 +1,77 @@
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from components.pressure_valve import (ProportionalPressureValve, default_parameters, load_flow_closed_form,
+                                       null_gains)
+
+
+@pytest.fixture
+def valve():
+    return ProportionalPressureValve(default_parameters())
+
+
+@pytest.mark.parametrize("x_s", [-1.5e-4, -2e-5, 0.0, 4e-5, 1.9e-4])
+@pytest.mark.parametrize("p_l", [-3e6, 0.0, 1.5e6, 5e6])
+def test_reduced_form_is_eq_2_8(valve, x_s, p_l):
+    params = default_parameters()
+    expected = load_flow_closed_form(params, x_s, p_l)
+    assert valve.load_flow(x_s, p_l) == pytest.approx(expected, rel=1e-4, abs=1e-12)   # laminar-transition regularisation
+
+
+def test_null_gains_are_merritt(valve):
+    """K_q0 and K_c0 (Cho 2.16-2.17) against central differences of the valve's own load flow."""
+    kq0, kc0 = null_gains(default_parameters())
+    dx, dp = 1e-9, 1e2
+    kq = (valve.load_flow(dx, 0.0) - valve.load_flow(-dx, 0.0)) / (2 * dx)
+    kc = -(valve.load_flow(0.0, dp) - valve.load_flow(0.0, -dp)) / (2 * dp)
+    assert kq == pytest.approx(kq0, rel=1e-5)
+    assert kc == pytest.approx(kc0, rel=1e-5)
+
+
+def test_flow_slopes_are_derivatives(valve):
+    x, pa, pb = 3e-5, 4.1e6, 2.2e6
+    f = valve.flows(x, pa, pb)
+    h = 10.0
+    assert f.dq_a_dp_a == pytest.approx((valve.flows(x, pa + h, pb).q_a - valve.flows(x, pa - h, pb).q_a) / (2 * h),
+                                        rel=1e-6)
+    assert f.dq_b_dp_b == pytest.approx((valve.flows(x, pa, pb + h).q_b - valve.flows(x, pa, pb - h).q_b) / (2 * h),
+                                        rel=1e-6)
+    hx = 1e-10
+    assert f.dq_a_dx == pytest.approx((valve.flows(x + hx, pa, pb).q_a - valve.flows(x - hx, pa, pb).q_a) / (2 * hx),
+                                      rel=1e-5)
+
+
+def test_openings_clip_at_zero(valve):
+    """Beyond the underlap one metering edge is closed: no flow from A to tank."""
+    u = default_parameters().underlap
+    f = valve.flows(2 * u, 0.0, 7e6)       # A at tank pressure: only supply -> A can flow
+    q1 = valve.k_orifice * (3 * u) * math.sqrt(7e6) * (1 + 0.0)
+    assert f.q_a == pytest.approx(q1, rel=1e-3)
+
+
+def test_null_equilibrium_is_half_supply(valve):
+    ps = default_parameters().supply_pressure
+    f = valve.flows(0.0, ps / 2, ps / 2)
+    assert f.q_a == pytest.approx(0.0, abs=1e-15) and f.q_b == pytest.approx(0.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("h", [1e-6, 1e-4, 5e-3])
+def test_exact_spool_step_matches_ode(valve, h):
+    v_i, pa, pb = 5.0, 3.9e6, 3.1e6
+    x = (1e-5, 0.0)
+    sol = solve_ivp(lambda t, y: valve.spool_rhs(y, v_i, pa, pb), (0, h), x, method="Radau", rtol=1e-11,
+                    atol=[1e-16, 1e-12])
+    xs, vs = valve.spool_step(x, v_i, pa, pb, h)
+    assert xs == pytest.approx(sol.y[0, -1], rel=1e-7, abs=1e-15)
+    assert vs == pytest.approx(sol.y[1, -1], rel=1e-5, abs=1e-10)
+
+
+def test_spool_step_converges_to_static_position(valve):
+    x = (0.0, 0.0)
+    for _ in range(2000):      # slow spool pole -k_s/b_s = -3.7 1/s
+        x = valve.spool_step(x, 5.0, 3.9e6, 3.1e6, 5e-3)
+    assert x[0] == pytest.approx(valve.spool_equilibrium(5.0, 3.9e6, 3.1e6), rel=1e-9)
+    assert np.isfinite(x).all()
