@@ -176,12 +176,31 @@ def build_one(name: str, dest: Path, guard: Path | None = None) -> Path:
     return fmu
 
 
+def variables_markdown() -> str:
+    """Markdown tables of every FMU's inputs and outputs (the README section is generated from this)."""
+    lines = []
+    for name in FMU_NAMES:
+        cls = getattr(importlib.import_module(f"components.adapters.{name}"), name)
+        lines += [f"**{name}** -- {cls.description}", "", "| variable | causality | unit | description |",
+                  "|---|---|---|---|"]
+        for kind, group in (("input", cls.INPUTS), ("output", cls.OUTPUTS)):
+            for v in group:
+                lines.append(f"| `{v.name}` | {kind} | {v.unit or '-'} | {v.description} |")
+        lines += ["", f"Parameters: {', '.join('`' + p.name + '`' for p in cls.PARAMETERS)} "
+                      f"(units, limits and defaults in modelDescription.xml and `components/params/`).", ""]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default: all of {', '.join(FMU_NAMES)})")
     parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="output folder (default: fmus/)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    parser.add_argument("--markdown", action="store_true", help="print the FMUs' variable tables (README) and exit")
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(variables_markdown())
+        return 0
     with tempfile.TemporaryDirectory(prefix="hydroservo_guard_") as tmp:
         guard = compile_guard(Path(tmp))
         for name in args.names or FMU_NAMES:

@@ -1,4 +1,4 @@
-"""Command line: ``python -m scenarios {list,run,bench} ...``.
+"""Command line: ``python -m scenarios {list,run,run-all,bench} ...``.
 
 Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
@@ -52,6 +52,19 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_run_all(args) -> int:
+    out = Path(args.out)
+    failed = []
+    for name in scenario_names():
+        result = run_to_files(name, out, {}, Path(args.fmus), show_progress=not args.quiet)
+        status = "ok" if result.ok else f"FAILED: {result.error}"
+        print(f"{name}: {result.steps} steps, {result.wall_time:.2f} s wall, {status}")
+        if not result.ok:
+            failed.append(name)
+    print(f"wrote {len(scenario_names())} scenarios to {out}/ (NAME.csv, NAME.meta.json, NAME.png)")
+    return 1 if failed else 0
+
+
 def cmd_bench(args) -> int:
     from .bench import BENCHMARKS, main
 
@@ -81,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
     pr.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     pr.set_defaults(func=cmd_run)
+    pa = sub.add_parser("run-all", help="run every scenario with its defaults",
+                        description="Run every scenario with its defaults; write DIR/NAME.csv and DIR/NAME.png each.")
+    pa.add_argument("--out", default="out", help="output folder (default: out)")
+    pa.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    pa.add_argument("--quiet", action="store_true", help="no progress bars")
+    pa.set_defaults(func=cmd_run_all)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")

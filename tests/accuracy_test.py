@@ -1,0 +1,104 @@
+"""Co-simulation against the monolithic Radau reference of the same physics core.
+
+Default tier: one scenario of each system, at the default step and ten times larger, plus a
+dense step-size sweep of the stiff force system (densely around pi/omega_h = 2.17e-4 s, where
+a plain cut has an unstable band).  Slow tier (-m slow): every scenario.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from scenarios.catalogue import resolve_scenario, scenario_names
+from scenarios.reference import simulate_reference
+from scenarios.run import simulate
+
+#: accuracy targets: max error / range of each headline signal
+TOL_DEFAULT, TOL_TEN_TIMES = 1e-3, 1e-2
+
+
+def max_rel_errors(name, overrides, fmu_dir, ref_overrides=None):
+    rs = resolve_scenario(name, overrides)
+    result = simulate(rs, fmu_dir)
+    assert result.ok, result.error
+    ref = simulate_reference(resolve_scenario(name, ref_overrides or overrides)).signals
+    out = {}
+    for col in rs.experiment.headline:
+        b = np.interp(result.time, ref["time"], ref[col])
+        rng = np.ptp(ref[col])
+        out[col] = float(np.max(np.abs(result[col] - b)) / rng) if rng > 0 else 0.0
+    return out
+
+
+FAST = [
+    ("force_step", dict(stop_time=0.15)),
+    ("velocity_step", dict(stop_time=0.6, controller="feedback_linearization", reference=150)),
+]
+
+
+@pytest.mark.parametrize("name, base", FAST)
+def test_default_step_within_0p1_percent(fmu_dir, name, base):
+    errs = max_rel_errors(name, base, fmu_dir)
+    assert max(errs.values()) <= TOL_DEFAULT, errs
+
+
+@pytest.mark.parametrize("name, base", FAST)
+def test_ten_times_larger_step_within_1_percent(fmu_dir, name, base):
+    h = resolve_scenario(name, base).experiment.step_size
+    over = dict(base, step_size=10 * h, output_interval=10 * h)
+    errs = max_rel_errors(name, over, fmu_dir, ref_overrides=dict(base, output_interval=10 * h))
+    assert max(errs.values()) <= TOL_TEN_TIMES, errs
+
+
+SWEEP = [1e-5, 3e-5, 6e-5, 1e-4, 1.5e-4, 1.8e-4, 1.88e-4, 1.95e-4, 2.0e-4, 2.05e-4, 2.1e-4, 2.16e-4, 2.2e-4,
+         2.5e-4, 3.3e-4, 5e-4, 7e-4, 1e-3]
+
+
+def test_no_step_size_diverges_force_system(fmu_dir):
+    base = dict(stop_time=0.05, output_interval=1e-3)
+    ref = simulate_reference(resolve_scenario("force_step", base)).signals
+    errors = []
+    for h in SWEEP:
+        r = simulate(resolve_scenario("force_step", dict(base, step_size=h)), fmu_dir)
+        assert r.ok, r.error
+        f = r["cylinder.F"]
+        b = np.interp(r.time, ref["time"], ref["cylinder.F"])
+        err = np.max(np.abs(f - b)) / np.ptp(ref["cylinder.F"])
+        errors.append(err)
+        assert np.all(np.isfinite(f)) and err < 0.01 * max(1.0, h / 1e-4), (h, err)
+    # first-order convergence, no band of anomalous error near pi/omega_h
+    ratio = np.array(errors) / np.array(SWEEP)
+    assert ratio.max() / ratio.min() < 3.0, dict(zip(SWEEP, errors))
+
+
+def test_plain_zoh_cut_is_what_the_jacobian_coupling_fixes(fmu_dir):
+    """The same cut without interface Jacobians blows up at the thesis-like 1e-4 s step."""
+    r = simulate(resolve_scenario("force_step", dict(stop_time=0.05, coupling="zoh")), fmu_dir)
+    bad = (not r.ok) or np.max(np.abs(r["cylinder.F"])) > 10 * 3800
+    assert bad
+
+
+def test_no_step_size_diverges_velocity_system(fmu_dir):
+    base = dict(stop_time=0.3, controller="feedback_linearization", reference=50, output_interval=1e-3)
+    for h in (1e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3):
+        r = simulate(resolve_scenario("velocity_step", dict(base, step_size=h)), fmu_dir)
+        assert r.ok and np.all(np.isfinite(r["motor.omega"])) and abs(r["motor.omega"][-1] - 50) < 1.0, h
+
+
+ALL = [n for n in scenario_names()]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALL)
+def test_every_scenario_default_step(fmu_dir, name):
+    errs = max_rel_errors(name, {}, fmu_dir)
+    assert max(errs.values()) <= TOL_DEFAULT, errs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALL)
+def test_every_scenario_ten_times_step(fmu_dir, name):
+    h = resolve_scenario(name, {}).experiment.step_size
+    over = dict(step_size=10 * h, output_interval=10 * h)
+    errs = max_rel_errors(name, over, fmu_dir, ref_overrides=dict(output_interval=10 * h))
+    assert max(errs.values()) <= TOL_TEN_TIMES, errs

@@ -1,0 +1,236 @@
+"""Every FMU: validated, simulated with FMPy against the physics core, state save/restore, instances, bad input."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import zipfile
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from components.adapters import FMU_NAMES
+from components.cylinder import DoubleActingCylinder, default_parameters as cyl_defaults
+from components.interfaces import FlowPort, TranslationalLoadPort
+from components.pressure_valve import ProportionalPressureValve, default_parameters as valve_defaults
+from components.servovalve import Servovalve, default_parameters as sv_defaults
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_validates_with_units_and_structure(fmu_dir, name):
+    path = fmu_dir / f"{name}.fmu"
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.coSimulation.canGetAndSetFMUstate
+    for v in md.modelVariables:
+        assert v.description, f"{name}.{v.name} has no description"
+        if v.causality in ("parameter", "input"):
+            assert v.start is not None, f"{name}.{v.name} has no start value"
+    units = {u.name for u in md.unitDefinitions}
+    assert all((v.unit in units) for v in md.modelVariables if v.unit)
+    outputs = [u for u in md.outputs]
+    assert outputs and all(u.dependencies == [] for u in outputs)     # no direct feedthrough
+    assert len(md.initialUnknowns) == len(outputs)
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_fmu_carries_its_physics(fmu_dir, name):
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
+        files = set(z.namelist())
+    assert f"resources/{name}.py" in files
+    assert "resources/components/parameters.py" in files
+    assert any(f.startswith("resources/components/params/") for f in files)
+
+
+def _slave(fmu_dir, name, instance="a"):
+    path = str(fmu_dir / f"{name}.fmu")
+    md = read_model_description(path)
+    d = fmpy.extract(path)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=instance)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return s, vr
+
+
+def _init(s, vr, params=None, inputs=None):
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    for k, v in (params or {}).items():
+        s.setReal([vr[k]], [v])
+    for k, v in (inputs or {}).items():
+        s.setReal([vr[k]], [v])
+    s.exitInitializationMode()
+
+
+def test_valve_fmu_equals_physics(fmu_dir):
+    s, vr = _slave(fmu_dir, "ProportionalValve")
+    _init(s, vr, inputs={"v_i": 4.0, "p_A": 3.8e6, "p_B": 3.2e6})
+    phys = ProportionalPressureValve(valve_defaults())
+    x = (0.0, 0.0)
+    for n in range(50):
+        s.doStep(n * 1e-4, 1e-4)
+        x = phys.spool_step(x, 4.0, 3.8e6, 3.2e6, 1e-4)
+    got = s.getReal([vr["x_s"], vr["Q_A"], vr["dQA_dpA"]])
+    f = phys.flows(x[0], 3.8e6, 3.2e6)
+    assert got == [x[0], f.q_a, f.dq_a_dp_a]
+    s.terminate()
+    s.freeInstance()
+
+
+def test_cylinder_fmu_equals_physics(fmu_dir):
+    s, vr = _slave(fmu_dir, "Cylinder")
+    inputs = {"Q_A": 1e-5, "Q_B": -1e-5, "dQA_dpA": -1e-10, "dQB_dpB": -1e-10, "p_A_lin": 3.5e6,
+              "p_B_lin": 3.5e6, "k_load": 6.45e6}
+    _init(s, vr, inputs=inputs)
+    phys = DoubleActingCylinder(cyl_defaults())
+    x = phys.initial_state()
+    qa, qb = FlowPort(1e-5, -1e-10, 3.5e6), FlowPort(-1e-5, -1e-10, 3.5e6)
+    load = TranslationalLoadPort(0.0, 6.45e6)
+    for n in range(20):
+        s.doStep(n * 1e-4, 1e-4)
+        x = phys.step(x, 1e-4, qa, qb, load)
+    assert s.getReal([vr["p_A"], vr["p_B"], vr["y"], vr["v"]]) == [float(c) for c in x]
+    s.terminate()
+    s.freeInstance()
+
+
+def test_simulate_fmu_servovalve(fmu_dir):
+    """FMPy's own simulate_fmu drives the servovalve; x_v is the first-order step response."""
+    res = fmpy.simulate_fmu(str(fmu_dir / "Servovalve.fmu"), stop_time=0.5, step_size=1e-3, output_interval=0.1,
+                            start_values={"u": 2.0, "p_L": 1e6})
+    p = sv_defaults()
+    expected = p.current_gain * 2.0 * (1 - np.exp(-res["time"] / p.time_constant))
+    assert np.allclose(res["x_v"], expected, rtol=1e-9, atol=1e-15)
+    sv = Servovalve(p)
+    assert res["Q_L"][-1] == pytest.approx(sv.flow(res["x_v"][-1], 1e6)[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("name, inputs", [
+    ("ProportionalValve", {"v_i": 3.0, "p_A": 3.9e6, "p_B": 3.1e6}),
+    ("Cylinder", {"Q_A": 1e-5, "Q_B": -1e-5, "dQA_dpA": -1e-10, "dQB_dpB": -1e-10, "p_A_lin": 3.5e6,
+                  "p_B_lin": 3.5e6, "k_load": 6.45e6}),
+    ("Servovalve", {"u": 2.0, "p_L": 1e6}),
+    ("GearMotor", {"Q_L": 1e-4}),
+    ("PIDController", {"r": 1.0, "y": 0.2}),
+    ("StateFeedbackController", {"r": 50.0, "y": 3.0}),
+    ("RotationalLoad", {"omega": 10.0}),
+    ("TranslationalLoad", {"y": 1e-4}),
+])
+def test_state_save_restore_is_bit_identical(fmu_dir, name, inputs):
+    s, vr = _slave(fmu_dir, name)
+    _init(s, vr, inputs=inputs)
+    outs = [v for k, v in vr.items() if k not in inputs]
+    h = 1e-3
+    for n in range(7):
+        s.doStep(n * h, h)
+    state = s.getFMUstate()
+    blob = s.serializeFMUstate(state)
+    first = []
+    for n in range(7, 20):
+        s.doStep(n * h, h)
+        first.append(s.getReal(outs))
+    s.setFMUstate(state)
+    again = []
+    for n in range(7, 20):
+        s.doStep(n * h, h)
+        again.append(s.getReal(outs))
+    assert again == first
+    restored = s.deSerializeFMUstate(blob)
+    s.setFMUstate(restored)
+    s.doStep(7 * h, h)
+    assert s.getReal(outs) == first[0]
+    s.freeFMUstate(state)
+    s.terminate()
+    s.freeInstance()
+
+
+def test_instances_coexist(fmu_dir):
+    """Two valves with different commands and a servovalve in one process do not share state."""
+    a, vra = _slave(fmu_dir, "ProportionalValve", "a")
+    b, vrb = _slave(fmu_dir, "ProportionalValve", "b")
+    c, vrc = _slave(fmu_dir, "Servovalve", "c")
+    _init(a, vra, inputs={"v_i": 5.0, "p_A": 3.5e6, "p_B": 3.5e6})
+    _init(b, vrb, params={"spool_damping": 1000.0}, inputs={"v_i": -2.0, "p_A": 3.5e6, "p_B": 3.5e6})
+    _init(c, vrc, inputs={"u": 1.0})
+    for n in range(30):
+        for s in (a, b, c):
+            s.doStep(n * 1e-3, 1e-3)
+    xa, xb = a.getReal([vra["x_s"]])[0], b.getReal([vrb["x_s"]])[0]
+    pa = ProportionalPressureValve(valve_defaults())
+    pb = ProportionalPressureValve(valve_defaults(spool_damping=1000.0))
+    ya, yb = (0.0, 0.0), (0.0, 0.0)
+    for _ in range(30):
+        ya = pa.spool_step(ya, 5.0, 3.5e6, 3.5e6, 1e-3)
+        yb = pb.spool_step(yb, -2.0, 3.5e6, 3.5e6, 1e-3)
+    assert (xa, xb) == (ya[0], yb[0])
+    assert c.getReal([vrc["x_v"]])[0] > 0
+    for s in (a, b, c):
+        s.terminate()
+        s.freeInstance()
+
+
+@pytest.mark.parametrize("name, param, value, text", [
+    ("ProportionalValve", "spool_mass", 0.0, "spool_mass = 0 kg"),
+    ("ProportionalValve", "supply_pressure", -1.0, "supply_pressure = -1 Pa"),
+    ("Cylinder", "dead_volume_a", -1e-5, "dead_volume_a = -1e-05 m3"),
+    ("Cylinder", "bulk_modulus", 0.0, "bulk_modulus = 0 Pa"),
+    ("Cylinder", "stroke", -1e-3, "stroke = -0.001 m"),
+    ("Cylinder", "area_a", 0.0, "area_a = 0 m2"),
+    ("GearMotor", "rotor_inertia", 0.0, "rotor_inertia = 0 kg.m2"),
+    ("GearMotor", "volume", -1.0, "volume = -1 m3"),
+    ("Servovalve", "tank_pressure", 8e6, "must exceed tank_pressure"),
+    ("PIDController", "sample_time", 0.0, "sample_time = 0 s"),
+    ("StateFeedbackController", "sample_time", -5e-3, "sample_time = -0.005 s"),
+])
+def test_bad_parameters_give_fmi2error_with_message(fmu_dir, name, param, value, text):
+    s, vr = _slave(fmu_dir, name)
+    messages = []
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append((status, msg.decode())))
+    cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+    s.instantiate(callbacks=cb, loggingOn=True)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([vr[param]], [value])
+    with pytest.raises(FMICallException) as exc:
+        s.exitInitializationMode()
+    assert exc.value.status == 3                       # fmi2Error, not fmi2Fatal
+    assert any(st == 3 and text in m for st, m in messages), messages
+    with pytest.raises(FMICallException):              # the instance refuses to go on ...
+        s.doStep(0.0, 1e-3)
+    s.freeInstance()                                   # ... and frees without harming the process
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_input_gives_error_not_nan(fmu_dir, value):
+    s, vr = _slave(fmu_dir, "Cylinder")
+    _init(s, vr)
+    s.doStep(0.0, 1e-4)
+    s.setReal([vr["Q_A"]], [value])
+    with pytest.raises(FMICallException) as exc:
+        s.doStep(1e-4, 1e-4)
+    assert exc.value.status == 3
+    s.freeInstance()
+
+
+def test_fmu_runs_from_another_directory(fmu_dir, tmp_path):
+    """A fresh process in an unrelated folder, with the repository not on sys.path."""
+    code = (
+        "import fmpy, sys\n"
+        f"r = fmpy.simulate_fmu({str(fmu_dir / 'GearMotor.fmu')!r}, stop_time=0.1, step_size=1e-4, "
+        "start_values={'Q_L': 1e-4})\n"
+        "assert 'components' not in sys.path[0]\n"
+        "print(r['omega'][-1])\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert math.isfinite(float(out.stdout.strip().splitlines()[-1]))
