@@ -234,3 +234,10 @@ def test_fmu_runs_from_another_directory(fmu_dir, tmp_path):
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert math.isfinite(float(out.stdout.strip().splitlines()[-1]))
+
+
+def test_readme_lists_every_fmu_variable():
+    """The README's tables come from build_fmus.py --markdown; keep them current."""
+    import build_fmus
+    readme = (build_fmus.ROOT / "README.md").read_text()
+    assert build_fmus.variables_markdown().strip() in readme
