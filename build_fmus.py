@@ -152,6 +152,9 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None) ->
                 zout.write(guard, item.filename)
                 continue
             zout.writestr(item, data)
+        if guard is not None:
+            from components.adapters.base import GUARD_MARKER
+            zout.writestr(f"resources/{GUARD_MARKER}", "fmi2_guard.c is in front of pythonfmu's library\n")
     tmp.replace(fmu)
 
 

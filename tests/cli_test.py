@@ -51,11 +51,11 @@ def test_run_smoke(fmu_dir, tmp_path):
     (["run", "force_step", "--set", "amplitude"], "expected key=value"),
     (["run", "force_step", "--set", "amplitude=five"], "not a number"),
     (["run", "velocity_step", "--set", "controller=pid"], "valid: feedback_linearization, taylor, taylor_integral"),
-    (["run", "force_step", "--set", "cylinder.mass=1"], "has no parameter 'mass'; valid:"),
+    (["run", "force_step", "--set", "cylinder.mass=1", "--fmus", "FMU_DIR"], "has no parameter 'mass'; valid:"),
     (["run", "force_step", "--fmus", "/nonexistent"], "missing FMU"),
 ])
-def test_user_errors_are_one_line_without_traceback(args, text):
-    out = cli(*args)
+def test_user_errors_are_one_line_without_traceback(fmu_dir, args, text):
+    out = cli(*[str(fmu_dir) if a == "FMU_DIR" else a for a in args])
     assert out.returncode == 2
     assert text in out.stderr
     assert "Traceback" not in out.stderr

@@ -241,3 +241,59 @@ def test_readme_lists_every_fmu_variable():
     import build_fmus
     readme = (build_fmus.ROOT / "README.md").read_text()
     assert build_fmus.variables_markdown().strip() in readme
+
+
+EXIT_SCRIPT = """
+import sys, fmpy
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+def mk(path, name):
+    md = read_model_description(path)
+    return FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path),
+                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name), md
+d = sys.argv[1]
+v, md = mk(d + "/ProportionalValve.fmu", "valve")
+others = [mk(d + "/Cylinder.fmu", "cyl")[0], mk(d + "/TranslationalLoad.fmu", "load")[0]]
+for s in [v] + others:
+    s.instantiate(); s.setupExperiment(startTime=0); s.enterInitializationMode()
+v.setReal([next(x.valueReference for x in md.modelVariables if x.name == "spool_mass")], [0.0])
+try:
+    v.exitInitializationMode()
+except FMICallException:
+    pass
+for s in others:
+    s.terminate(); s.freeInstance()
+v.freeInstance()
+sys.exit(3)
+"""
+
+
+def test_host_process_exits_cleanly(fmu_dir):
+    """pythonfmu alone corrupts the heap at exit now and then (seen in 10-30 % of such runs); the guard
+    releases its Python state first.  Several FMU libraries, a failed instance, instances freed in
+    initialisation mode: the process must end with its own exit code every time."""
+    codes = [subprocess.run([sys.executable, "-c", EXIT_SCRIPT, str(fmu_dir)], capture_output=True,
+                            timeout=120).returncode for _ in range(8)]
+    assert codes == [3] * 8
+
+
+def test_error_then_restore_a_saved_state(fmu_dir):
+    """After fmi2Error the instance refuses steps, but fmi2SetFMUstate brings it back (FMI 2.0 allows it)."""
+    s, vr = _slave(fmu_dir, "Cylinder")
+    _init(s, vr)
+    s.doStep(0.0, 1e-4)
+    state = s.getFMUstate()
+    ref = s.getReal([vr["p_A"]])
+    s.setReal([vr["Q_A"]], [float("nan")])
+    with pytest.raises(FMICallException):
+        s.doStep(1e-4, 1e-4)
+    with pytest.raises(FMICallException):
+        s.doStep(1e-4, 1e-4)
+    s.setFMUstate(state)
+    s.setReal([vr["Q_A"]], [0.0])
+    s.doStep(1e-4, 1e-4)
+    assert s.getReal([vr["p_A"]]) != [float("nan")] and np.isfinite(s.getReal([vr["p_A"]])[0])
+    assert ref
+    s.terminate()
+    s.freeInstance()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import operator
+import os
 from typing import Any, NamedTuple
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
@@ -39,7 +40,11 @@ class Var(NamedTuple):
 
 
 class FMUInputError(ValueError):
-    """An input is NaN or infinite."""
+    """A parameter or input the FMU refuses (already logged as an error for the host)."""
+
+
+#: file in the FMU's resources that says the fmi2Error guard layer is in front of pythonfmu
+GUARD_MARKER = "hydroservo_guard"
 
 
 class HydroSlave(Fmi2Slave):
@@ -77,6 +82,9 @@ class HydroSlave(Fmi2Slave):
                                         initial=Fmi2Initial.calculated, description=var.description))
         self.time = 0.0
         self.physics = None
+        # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
+        # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
+        self.guarded = os.path.exists(os.path.join(self.resources or "", GUARD_MARKER))
 
     @classmethod
     def default_values(cls) -> dict[str, float]:
@@ -146,20 +154,28 @@ class HydroSlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         try:
-            self.build(self.parameter_set())
-        except ParameterError as exc:
-            self.fail(f"{self.instance_name}: {exc}")
-        self._check_finite(self.INPUTS, "input")
-        self._check_finite(self.OUTPUTS, "output")
+            try:
+                self.build(self.parameter_set())
+            except ParameterError as exc:
+                self.fail(f"{self.instance_name}: {exc}")
+            self._check_finite(self.INPUTS, "input")
+            self._check_finite(self.OUTPUTS, "output")
+        except FMUInputError:
+            if not self.guarded:
+                raise
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
-        self.time = current_time
-        self._check_finite(self.INPUTS, "input")
-        self.advance(current_time, step_size)
-        self.time = current_time + step_size
-        self._check_finite(self.OUTPUTS, "output")
+        try:
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
+            self.time = current_time
+            self._check_finite(self.INPUTS, "input")
+            self.advance(current_time, step_size)
+            self.time = current_time + step_size
+            self._check_finite(self.OUTPUTS, "output")
+        except FMUInputError:
+            if not self.guarded:
+                raise
         return True
 
     # --- variable access (pythonfmu's generic versions check types per value) ------

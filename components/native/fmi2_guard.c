@@ -7,29 +7,52 @@
  * with pythonfmu's library next to it as pythonfmu-export.so, forwards every call
  * and
  *   - reports a failed call as fmi2Error (the FMU's log message says why), which is
- *     what it is: this instance cannot continue, the process and other instances can;
+ *     what it is: this instance cannot continue, the process and other instances can.
+ *     A call fails when pythonfmu returns fmi2Fatal (a Python exception) or when the
+ *     FMU logged an fmi2Error message during it: the project's adapters report bad
+ *     input that way, without an exception, so Python stays intact and the instance
+ *     can still be reset, restored to a saved state, or freed;
  *   - after a failure answers every call with fmi2Error without forwarding it, and
  *     fmi2FreeInstance frees only this layer's record, so no host can trigger the
  *     double release (the failed Python instance is leaked: a few kB);
+ *   - releases pythonfmu's process-wide Python state once, before pythonfmu's own
+ *     exit-time code would release it twice (heap corruption at exit, seen as an
+ *     occasional abort of the host after a run);
  *   - makes libpython's symbols global when the host has not loaded Python itself
  *     (a C program, a Modelica or Simulink tool), if it can find libpython.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
 
+enum { OK = 0, FAILED = 1, BROKEN = 2 };
+
 typedef struct {
     fmi2Component inner;
-    int failed;
-    const fmi2CallbackFunctions *cb;
+    int failed;                      /* OK; FAILED: an error was reported, Python is intact; BROKEN: fmi2Fatal */
+    int error_logged;                /* the FMU logged an error during the current call */
+    int host_logging;                /* the host's loggingOn: pythonfmu always logs to us, we filter */
+    const fmi2CallbackFunctions *cb; /* the host's callbacks */
+    fmi2CallbackFunctions inner_cb;  /* what pythonfmu gets: our logger, the host's memory functions */
     char name[256];
 } Guard;
 
 static void *g_lib = NULL;
+static void (*p_finalize)(void) = NULL;
+
+/* pythonfmu releases its static PyState twice at process exit (its C++ static destructor, then its
+   library destructor calling finalizePythonInterpreter on the destroyed object), which corrupts the
+   heap of the host now and then.  Releasing it here first, from an atexit handler registered after
+   pythonfmu's library was loaded (so it runs before that library's static destructors), leaves
+   both later releases with nothing to do. */
+static void release_pythonfmu_state(void) {
+    if (p_finalize) p_finalize();
+}
 
 #define FN(name) static name##TYPE *p_##name = NULL;
 FN(fmi2GetTypesPlatform) FN(fmi2GetVersion) FN(fmi2SetDebugLogging) FN(fmi2Instantiate) FN(fmi2FreeInstance)
@@ -76,7 +99,32 @@ static int load(void) {
     LOAD(fmi2DoStep) LOAD(fmi2CancelStep) LOAD(fmi2GetStatus) LOAD(fmi2GetRealStatus) LOAD(fmi2GetIntegerStatus)
     LOAD(fmi2GetBooleanStatus) LOAD(fmi2GetStringStatus)
 #undef LOAD
+    p_finalize = (void (*)(void))dlsym(g_lib, "finalizePythonInterpreter");
+    atexit(release_pythonfmu_state);
     return p_fmi2Instantiate != NULL;
+}
+
+/* pythonfmu logs through this: remember errors, pass everything on to the host */
+static void trampoline(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                       fmi2String message, ...) {
+    Guard *g = (Guard *)env;
+    char buf[4096];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(buf, sizeof(buf), message ? message : "", ap);
+    va_end(ap);
+    if (status == fmi2Error || status == fmi2Fatal) g->error_logged = 1;
+    if (!g->host_logging && status == fmi2OK) return;   /* debug logging off: only warnings and errors */
+    /* hand the text over as the message itself (a host may not expand variadic arguments),
+       with '%' doubled for hosts that treat it as a printf format */
+    char out[8192];
+    size_t j = 0;
+    for (size_t i = 0; buf[i] && j + 2 < sizeof(out); i++) {
+        if (buf[i] == '%') out[j++] = '%';
+        out[j++] = buf[i];
+    }
+    out[j] = '\0';
+    if (g->cb && g->cb->logger) g->cb->logger(g->cb->componentEnvironment, name, status, category, out);
 }
 
 static void say(Guard *g, fmi2Status status, const char *msg) {
@@ -84,22 +132,29 @@ static void say(Guard *g, fmi2Status status, const char *msg) {
 }
 
 static fmi2Status map(Guard *g, fmi2Status s, const char *fn) {
-    if (s == fmi2Fatal || s == fmi2Error) {
-        if (!g->failed) {
+    if (s == fmi2Fatal || s == fmi2Error || g->error_logged) {
+        int was = g->failed;
+        g->failed = (s == fmi2Fatal || was == BROKEN) ? BROKEN : FAILED;
+        if (was == OK) {
             char msg[320];
-            snprintf(msg, sizeof(msg), "%s failed; this instance is stopped (free or reset it)", fn);
+            snprintf(msg, sizeof(msg), "%s failed; this instance is stopped (free it, reset it or restore a state)", fn);
             say(g, fmi2Error, msg);
         }
-        g->failed = 1;
         return fmi2Error;
     }
     return s;
 }
 
 #define G ((Guard *)c)
+/* after an error only fmi2FreeInstance, fmi2Reset and fmi2SetFMUstate are allowed (FMI 2.0, 2.1.3) */
 #define GUARD(fn)                                                                              \
     if (c == NULL) return fmi2Error;                                                           \
-    if (G->failed) { say(G, fmi2Error, fn ": instance is stopped after an error"); return fmi2Error; }
+    if (G->failed) { say(G, fmi2Error, fn ": instance is stopped after an error"); return fmi2Error; } \
+    G->error_logged = 0;
+#define GUARD_RECOVER(fn)                                                                      \
+    if (c == NULL) return fmi2Error;                                                           \
+    if (G->failed == BROKEN) { say(G, fmi2Error, fn ": instance is broken after a fatal error"); return fmi2Error; } \
+    G->error_logged = 0;
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -113,14 +168,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               "cannot load pythonfmu-export.so (is libpython available? see README)");
         return NULL;
     }
-    fmi2Component inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
-                                            visible, loggingOn);
-    if (inner == NULL) return NULL;
     Guard *g = (Guard *)calloc(1, sizeof(Guard));
-    if (!g) { p_fmi2FreeInstance(inner); return NULL; }
-    g->inner = inner;
+    if (!g || !functions) { free(g); return NULL; }
     g->cb = functions;
+    g->inner_cb = *functions;
+    g->inner_cb.logger = trampoline;
+    g->inner_cb.componentEnvironment = g;
     strncpy(g->name, instanceName ? instanceName : "", sizeof(g->name) - 1);
+    g->host_logging = loggingOn;
+    /* pythonfmu drops every message when logging is off, errors included: keep it on, filter above */
+    g->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->inner_cb, visible,
+                                 fmi2True);
+    if (g->inner == NULL) { free(g); return NULL; }
     return g;
 }
 
@@ -128,12 +187,14 @@ void fmi2FreeInstance(fmi2Component c) {
     if (c == NULL) return;
     /* after a failure pythonfmu has already released the instance's Python objects and would
        release them again in its destructor: leave that instance alone (a small leak) */
-    if (!G->failed) p_fmi2FreeInstance(G->inner);
+    if (G->failed != BROKEN) p_fmi2FreeInstance(G->inner);
     free(c);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    GUARD("fmi2SetDebugLogging") return map(G, p_fmi2SetDebugLogging(G->inner, on, n, cat), "fmi2SetDebugLogging");
+    GUARD("fmi2SetDebugLogging")
+    G->host_logging = on;
+    return map(G, p_fmi2SetDebugLogging(G->inner, fmi2True, on ? n : 0, on ? cat : NULL), "fmi2SetDebugLogging");
 }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
                                fmi2Real t1) {
@@ -151,7 +212,12 @@ fmi2Status fmi2Terminate(fmi2Component c) {
     GUARD("fmi2Terminate") return map(G, p_fmi2Terminate(G->inner), "fmi2Terminate");
 }
 fmi2Status fmi2Reset(fmi2Component c) {
-    GUARD("fmi2Reset") return map(G, p_fmi2Reset(G->inner), "fmi2Reset");
+    GUARD_RECOVER("fmi2Reset")
+    int was = G->failed;
+    G->failed = OK;
+    fmi2Status s = map(G, p_fmi2Reset(G->inner), "fmi2Reset");
+    if (s != fmi2OK && s != fmi2Warning && was) G->failed = was;
+    return s;
 }
 
 #define GETSET(fn, T)                                                                          \
@@ -175,7 +241,12 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
     GUARD("fmi2GetFMUstate") return map(G, p_fmi2GetFMUstate(G->inner, s), "fmi2GetFMUstate");
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
-    GUARD("fmi2SetFMUstate") return map(G, p_fmi2SetFMUstate(G->inner, s), "fmi2SetFMUstate");
+    GUARD_RECOVER("fmi2SetFMUstate")
+    int was = G->failed;
+    G->failed = OK;
+    fmi2Status r = map(G, p_fmi2SetFMUstate(G->inner, s), "fmi2SetFMUstate");
+    if (r != fmi2OK && r != fmi2Warning && was) G->failed = was;
+    return r;
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
     GUARD("fmi2FreeFMUstate") return map(G, p_fmi2FreeFMUstate(G->inner, s), "fmi2FreeFMUstate");
