@@ -226,7 +226,12 @@ class StateFeedback(SampledController):
         self.u = 0.0
 
     def _control(self, inputs: dict[str, float]) -> tuple[float, float]:
-        """Command ``u(k)`` and the Brunovsky input ``v(k)`` it really applies (after saturation)."""
+        """Command ``u(k)`` and the Brunovsky input ``v(k)`` of eq. (32).
+
+        With the D/A limit the estimator still gets the commanded ``v(k)``, as in eq. (31): feeding it
+        the ``v`` the saturated command really produces, ``a + b*u_sat``, was tried and diverges (the
+        estimated state leaves the region where ``b`` is well defined and ``a`` explodes).
+        """
         zhat = np.array(self.state[:3])
         v = float(-self.K @ zhat - self.k_int * self.state[3] + self.N * inputs["r"])
         t_l = inputs.get("T_L", 0.0)
@@ -239,7 +244,6 @@ class StateFeedback(SampledController):
         s = self.params.saturation
         if s > 0.0 and abs(u) > s:
             u = math.copysign(s, u)
-            v = a + b * u        # the estimator must see the input the plant really gets
         return u, v
 
     def output(self, inputs: dict[str, float]) -> float:
@@ -258,3 +262,34 @@ def _sub(params: ParameterSet, prefix: str, specs, **extra: float) -> ParameterS
     values = {s.name: params[prefix + s.name] for s in specs if prefix + s.name in params}
     values.update(extra)
     return ParameterSet(specs, values, owner=prefix.rstrip("_"))
+
+
+def ideal_response(controller: StateFeedback, reference: float, t: np.ndarray) -> np.ndarray:
+    """Speed the design would give on its own model: the exact triple integrator with zero-order hold.
+
+    This is the best any plant can do under this sampled controller (the estimator then has no error):
+    the discrete ITAE design ``det(qI - Phi + Gamma K)``, with ``z1`` evaluated between samples as
+    ``z1 + z2 tau + z3 tau^2/2 + v tau^3/6``.  The continuous ITAE prototype (eq. 37) differs from it by
+    the effect of sampling a 50 rad/s design every 5 ms (about 6 % of the step at the steepest point).
+    """
+    h = controller.params.sample_time
+    phi, gamma = controller.phi, controller.gamma
+    z = np.zeros(3)
+    q = 0.0
+    out = np.empty_like(np.asarray(t, dtype=float))
+    k_max = int(np.ceil(float(np.max(t)) / h)) + 1 if np.size(t) else 0
+    idx = 0
+    times = np.asarray(t, dtype=float)
+    for k in range(k_max):
+        v = float(-controller.K @ z - controller.k_int * q + controller.N * reference)
+        t0, t1 = k * h, (k + 1) * h
+        while idx < times.size and times[idx] < t1 - 1e-12:
+            tau = times[idx] - t0
+            out[idx] = z[0] + z[1] * tau + z[2] * tau * tau / 2 + v * tau ** 3 / 6
+            idx += 1
+        q += h * (reference - z[0])
+        z = phi @ z + gamma * v
+    while idx < times.size:
+        out[idx] = z[0]
+        idx += 1
+    return out

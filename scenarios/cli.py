@@ -1,4 +1,4 @@
-"""Command line: ``python -m scenarios {list,run,run-all,bench} ...``.
+"""Command line: ``python -m scenarios {list,run,run-all,reproduce,bench} ...``.
 
 Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
@@ -65,6 +65,22 @@ def cmd_run_all(args) -> int:
     return 1 if failed else 0
 
 
+PAPERS = ("cho2001", "kim1992")
+
+
+def cmd_reproduce(args) -> int:
+    if args.paper not in PAPERS:
+        raise ScenarioError(f"unknown paper {args.paper!r}; valid: {', '.join(PAPERS)}")
+    out = Path(args.out)
+    if args.paper == "kim1992":
+        from .reproduce_kim import reproduce
+    else:
+        from .reproduce_cho import reproduce
+    reproduce(out, Path(args.fmus), show_progress=not args.quiet)
+    print(f"wrote {out}/ (figures, csv/, metrics.json, report.md)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import BENCHMARKS, main
 
@@ -100,6 +116,14 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
     pa.add_argument("--quiet", action="store_true", help="no progress bars")
     pa.set_defaults(func=cmd_run_all)
+    pp = sub.add_parser("reproduce", help="reproduce a paper: figures, CSVs, metrics.json, report.md",
+                        description="Reproduce cho2001 or kim1992 with the FMU co-simulation: every figure as PNG "
+                                    "(paper figure number in the name), the CSVs, metrics.json and report.md.")
+    pp.add_argument("paper", help="cho2001 | kim1992")
+    pp.add_argument("--out", default="out", help="output folder (default: out)")
+    pp.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    pp.add_argument("--quiet", action="store_true", help="no progress bar")
+    pp.set_defaults(func=cmd_reproduce)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")

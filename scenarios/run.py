@@ -62,22 +62,28 @@ def itae_response(t: np.ndarray, reference: float, omega: float) -> np.ndarray:
 
 
 def _add_derived(resolved: ResolvedScenario, result: CosimResult) -> CosimResult:
-    """Columns that are not FMU outputs: the ideal ITAE response of the velocity loop."""
+    """Columns that are not FMU outputs, for the velocity loop: the ideal responses.
+
+    ``itae.omega``: the continuous ITAE prototype (Kim & Chang eq. 37) for the reference step;
+    ``ideal.omega``: the sampled design on its own model (:func:`components.kim_controller.ideal_response`).
+    """
     if resolved.scenario.reference != "kim" or "reference" not in resolved.values:
         return result
-    comp = resolved.system.component("controller")
+    from components.kim_controller import StateFeedback, ideal_response
+
     from .reference import component_parameters
-    omega = component_parameters(resolved, "controller").omega_c
+    params = component_parameters(resolved, "controller")
     sig = result.signals
-    names = list(sig.dtype.names) + ["itae.omega"]
+    names = list(sig.dtype.names) + ["itae.omega", "ideal.omega"]
     out = np.zeros(sig.shape, dtype=[(n, "f8") for n in names])
     for n in sig.dtype.names:
         out[n] = sig[n]
     if sig.size:
-        out["itae.omega"] = itae_response(sig["time"], resolved.values["reference"], omega)
+        r = resolved.values["reference"]
+        out["itae.omega"] = itae_response(sig["time"], r, params.omega_c)
+        out["ideal.omega"] = ideal_response(StateFeedback(params), r, sig["time"])
     result.signals = out
-    result.units["itae.omega"] = "rad/s"
-    del comp
+    result.units.update({"itae.omega": "rad/s", "ideal.omega": "rad/s"})
     return result
 
 
@@ -124,7 +130,7 @@ def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") 
     import matplotlib.pyplot as plt
 
     cols = [h for h in headline if h in result.signals.dtype.names]
-    extra = [c for c in ("itae.omega",) if c in result.signals.dtype.names]
+    extra = [c for c in ("itae.omega", "ideal.omega") if c in result.signals.dtype.names]
     fig, axes = plt.subplots(len(cols), 1, figsize=(8, 2.2 * len(cols) + 0.6), sharex=True, squeeze=False)
     t = result.time
     for ax, col in zip(axes[:, 0], cols):
@@ -133,7 +139,8 @@ def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") 
         ax.plot(t, result[col] * factor, label=col)
         if col == "motor.omega":
             for e in extra:
-                ax.plot(t, result[e], "--", label="ITAE ideal")
+                ax.plot(t, result[e], "--", lw=0.9, label={"itae.omega": "ITAE (continuous)",
+                                                            "ideal.omega": "design on exact model"}[e])
         ax.set_ylabel(f"{col}\n[{disp}]" if disp else col)
         ax.grid(True, alpha=0.3)
         if col == "motor.omega" and extra:
