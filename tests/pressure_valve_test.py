@@ -46,9 +46,9 @@ def test_flow_slopes_are_derivatives(valve):
 
 def test_openings_clip_at_zero(valve):
     """Beyond the underlap one metering edge is closed: no flow from A to tank."""
-    u = default_parameters().underlap
-    f = valve.flows(2 * u, 0.0, 7e6)       # A at tank pressure: only supply -> A can flow
-    q1 = valve.k_orifice * (3 * u) * math.sqrt(7e6) * (1 + 0.0)
+    u, ps = default_parameters().underlap, default_parameters().supply_pressure
+    f = valve.flows(2 * u, 0.0, ps)        # A at tank pressure: only supply -> A can flow
+    q1 = valve.k_orifice * (3 * u) * math.sqrt(ps)
     assert f.q_a == pytest.approx(q1, rel=1e-3)
 
 

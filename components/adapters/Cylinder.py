@@ -15,8 +15,8 @@ class Cylinder(Fmi2Slave):
         Var("Q_B", "m3/s", "flow into chamber B at p_B_lin"),
         Var("dQA_dpA", "m3/(s.Pa)", "supply slope dQ_A/dp_A (0: plain exchange)"),
         Var("dQB_dpB", "m3/(s.Pa)", "supply slope dQ_B/dp_B (0: plain exchange)"),
-        Var("p_A_lin", "Pa", "pressure at which Q_A was evaluated", 3.5e6),
-        Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated", 3.5e6),
+        Var("p_A_lin", "Pa", "pressure at which Q_A was evaluated"),
+        Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated"),
         Var("dQA_dt", "m3/s2", "rate of change of Q_A"),
         Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
         Var("F_load", "N", "load force on the piston at (y_lin, v_lin), positive opposing extension"),
@@ -27,8 +27,8 @@ class Cylinder(Fmi2Slave):
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
     )
     OUTPUTS = (
-        Var("p_A", "Pa", "chamber-A pressure", 3.5e6),
-        Var("p_B", "Pa", "chamber-B pressure", 3.5e6),
+        Var("p_A", "Pa", "chamber-A pressure"),
+        Var("p_B", "Pa", "chamber-B pressure"),
         Var("p_L", "Pa", "load pressure p_A - p_B"),
         Var("y", "m", "piston position"),
         Var("v", "m/s", "piston velocity"),

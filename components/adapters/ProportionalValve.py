@@ -9,8 +9,8 @@ class ProportionalValve(Fmi2Slave):
     DEFAULTS = ("cho2001", "pressure_valve")
     INPUTS = (
         Var("v_i", "V", "solenoid command voltage"),
-        Var("p_A", "Pa", "pressure of chamber A (cylinder side 1)", 3.5e6),
-        Var("p_B", "Pa", "pressure of chamber B (cylinder side 2)", 3.5e6),
+        Var("p_A", "Pa", "pressure of chamber A (cylinder side 1)"),
+        Var("p_B", "Pa", "pressure of chamber B (cylinder side 2)"),
     )
     OUTPUTS = (
         Var("x_s", "m", "spool position"),
