@@ -1,4 +1,4 @@
-"""Command line: ``python -m scenarios {list,run,run-all,reproduce,bench} ...``.
+"""Command line: ``python -m scenarios {list,run,run-all,reproduce,calibrate,bench} ...``.
 
 Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
@@ -81,6 +81,25 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    if args.paper != "cho2001":
+        raise ScenarioError(f"only cho2001 has unknown parameters to calibrate; got {args.paper!r}")
+    from .calibrate_cho import TARGETS, UNKNOWNS, calibrate, explain, write_defaults
+
+    if args.targets not in TARGETS:
+        raise ScenarioError(f"unknown target set {args.targets!r}; valid: {', '.join(TARGETS)}")
+    cal = calibrate(args.targets)
+    for name, value in cal.values.items():
+        section, lo, hi = UNKNOWNS[name]
+        print(f"{section}.{name} = {value:.5g}   (bounds {lo:g} .. {hi:g})")
+    for line in explain(cal):
+        print(line)
+    if args.write:
+        write_defaults(cal)
+        print("wrote components/params/cho2001.toml; rebuild the FMUs: python build_fmus.py")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import BENCHMARKS, main
 
@@ -124,6 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
     pp.add_argument("--quiet", action="store_true", help="no progress bar")
     pp.set_defaults(func=cmd_reproduce)
+    pc = sub.add_parser("calibrate", help="fit the thesis's unknown parameters (cho2001)",
+                        description="Fit P_s, C_d, b_s, b_p and K_A*K_sol of Cho (2001) to the thesis's step and "
+                                    "breakaway numbers (scipy.optimize on the linear model).")
+    pc.add_argument("paper", help="cho2001")
+    pc.add_argument("--targets", default="simulated", help="simulated (default) | experiment")
+    pc.add_argument("--write", action="store_true", help="make the result the default parameter file")
+    pc.set_defaults(func=cmd_calibrate)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
