@@ -1,6 +1,7 @@
 """Input signals of an experiment, evaluated at communication points.
 
-Kinds (all times in s, values in the unit of the target input):
+Kinds (all times in s, values in the unit of the target input; the time functions are
+:mod:`components.sources`, shared with the SignalSource FMU):
 
 * ``constant``: ``value``
 * ``step``: ``initial`` before ``time``, ``final`` from ``time`` on
@@ -18,10 +19,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .model import ScenarioError, Signal
+from components.sources import signal as time_function
 
-#: a time within this of a switching instant counts as at it [s]
-TIME_TOLERANCE = 1e-9
+from .model import ScenarioError, Signal
 
 _REQUIRED = {
     "constant": ("value",),
@@ -52,35 +52,12 @@ def make_signal(signal: Signal) -> Callable[[float], float]:
             raise ScenarioError(f"signal {kind!r}: {key} = {v} is not finite")
         return v
 
-    if kind == "constant":
-        value = num("value")
-        return lambda t: value
-    if kind == "step":
-        t0, y0, y1 = num("time"), num("initial"), num("final")
-        return lambda t: y1 if t >= t0 - TIME_TOLERANCE else y0
-    if kind == "ramp":
-        start, y0, rate = num("start"), num("initial"), num("rate")
-        stop = num("stop", math.inf) if "stop" in a else math.inf
-
-        def ramp(t: float) -> float:
-            return y0 + rate * (min(max(t, start), stop) - start)
-        return ramp
-    if kind == "sine":
-        amp, freq = num("amplitude"), num("frequency")
-        off, phase, start = num("offset", 0.0), num("phase", 0.0), num("start", 0.0)
-        w = 2.0 * math.pi * freq
-
-        def sine(t: float) -> float:
-            if t < start - TIME_TOLERANCE:
-                return off
-            return off + amp * math.sin(w * (t - start) + phase)
-        return sine
-    if kind == "step_or_sine":
-        amp, freq, t0 = num("amplitude"), num("frequency"), num("time", 0.0)
-        if freq == 0.0:
-            return lambda t: amp if t >= t0 - TIME_TOLERANCE else 0.0
-        w = 2.0 * math.pi * freq
-        return lambda t: amp * math.sin(w * (t - t0)) if t >= t0 - TIME_TOLERANCE else 0.0
+    if kind != "table":
+        names = {"constant": ("value",), "step": ("time", "initial", "final"),
+                 "ramp": ("start", "initial", "rate", "stop"),
+                 "sine": ("amplitude", "frequency", "offset", "phase", "start"),
+                 "step_or_sine": ("amplitude", "frequency", "time")}[kind]
+        return time_function(kind, **{k: num(k) for k in names if k in a})
     times = np.asarray(a["times"], dtype=float)
     values = np.asarray(a["values"], dtype=float)
     if times.ndim != 1 or times.shape != values.shape or times.size < 1 or np.any(np.diff(times) < 0):

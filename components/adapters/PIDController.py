@@ -18,7 +18,7 @@ class PIDController(Fmi2Slave):
 
     def build(self, params):
         self.physics = PID(params)
-        self.physics.clock.t0 = self.time
+        self.physics.clock.t0 = self.fmu_time
         self.u, self.e = self.physics.u, 0.0
 
     def advance(self, t, h):

@@ -20,7 +20,7 @@ class RotationalLoad(Fmi2Slave):
 
     def build(self, params):
         self.physics = Physics(params)
-        self._publish(self.time)
+        self._publish(self.fmu_time)
 
     def _publish(self, t):
         port = self.physics.port(t, self.omega, self.T_ext)

@@ -27,7 +27,7 @@ class StateFeedbackController(Fmi2Slave):
 
     def build(self, params):
         self.physics = StateFeedback(params)
-        self.physics.clock.t0 = self.time
+        self.physics.clock.t0 = self.fmu_time
         self._publish()
 
     def _publish(self):

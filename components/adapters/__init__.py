@@ -15,4 +15,5 @@ FMU_NAMES = (
     "RotationalLoad",
     "PIDController",
     "StateFeedbackController",
+    "SignalSource",
 )

@@ -80,7 +80,7 @@ class HydroSlave(Fmi2Slave):
             self.register_variable(Real(var.name, causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous,
                                         initial=Fmi2Initial.calculated, description=var.description))
-        self.time = 0.0
+        self.fmu_time = 0.0
         self.physics = None
         # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
         # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
@@ -145,12 +145,12 @@ class HydroSlave(Fmi2Slave):
         for var in variables:
             value = getattr(self, var.name)
             if not math.isfinite(value):
-                self.fail(f"{self.instance_name}: {what} {var.name} = {value} {var.unit} at t = {self.time:.9g} s "
+                self.fail(f"{self.instance_name}: {what} {var.name} = {value} {var.unit} at t = {self.fmu_time:.9g} s "
                           f"is not finite")
 
     # --- FMI life cycle ------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
-        self.time = float(start_time)
+        self.fmu_time = float(start_time)
 
     def exit_initialization_mode(self):
         try:
@@ -168,10 +168,10 @@ class HydroSlave(Fmi2Slave):
         try:
             if not (math.isfinite(step_size) and step_size > 0.0):
                 self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
-            self.time = current_time
+            self.fmu_time = current_time
             self._check_finite(self.INPUTS, "input")
             self.advance(current_time, step_size)
-            self.time = current_time + step_size
+            self.fmu_time = current_time + step_size
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
             if not self.guarded:
@@ -197,7 +197,7 @@ class HydroSlave(Fmi2Slave):
     # --- FMU state -------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
         state = {var.name: var.getter() for var in self.vars.values()}
-        state["__time__"] = self.time
+        state["__time__"] = self.fmu_time
         state["__internal__"] = self.internal_state()
         return state
 
@@ -207,5 +207,5 @@ class HydroSlave(Fmi2Slave):
             var = by_name.get(name)
             if var is not None and var.setter is not None:
                 var.setter(value)
-        self.time = state.get("__time__", self.time)
+        self.fmu_time = state.get("__time__", self.fmu_time)
         self.restore_internal(state.get("__internal__", []))

@@ -1,0 +1,24 @@
+"""FMU adapter: a signal source (step, ramp, sine ...) -- physics in components.sources."""
+from components.adapters.base import HydroSlave as Fmi2Slave, Var
+from components.sources import DEFAULTS, SPECS, from_parameters
+
+
+class SignalSource(Fmi2Slave):
+    description = "Signal source: constant, step, ramp, sine or step-or-sine; output y(t) at the end of each step"
+    PARAMETERS = SPECS
+    OUTPUTS = (Var("y", "", "signal value"),)
+
+    @classmethod
+    def default_values(cls):
+        return dict(DEFAULTS)
+
+    def build(self, params):
+        self.physics = from_parameters(params)
+        self.y = self.physics(self.fmu_time)
+
+    def advance(self, t, h):
+        self.y = self.physics(t + h)
+
+    def restore_internal(self, state):
+        if self.physics is None:
+            self.physics = from_parameters(self.parameter_set())

@@ -1,0 +1,169 @@
+"""Export a scenario as a self-contained ``.ssp`` and run it in other FMI masters.
+
+* :func:`export_ssp` -- the FMUs plus SystemStructure.ssd: connections, inline parameter bindings (with the
+  scenario's overrides applied) and one SignalSource FMU per experiment input signal, so a tool that knows
+  nothing of our experiment files gets the whole closed loop;
+* :func:`run_libcosim` -- DNV's libcosim (Open Simulation Platform) through ``libcosimpy``: fixed-step Jacobi;
+* :func:`run_fmpy_ssp` -- FMPy's own ``simulate_ssp`` (fixed-step Jacobi; it ignores the SSD's parameter
+  bindings, so they are passed as a parameter set).
+
+Both masters exchange Jacobi-style at one step for every FMU; the interface-Jacobian coupling travels inside
+the FMUs, so the exported scenarios stay stable there.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from components.sources import KINDS
+
+from .catalogue import ResolvedScenario, resolve_scenario
+from .model import ComponentSpec, Connection, ScenarioError, SystemStructure
+from .ssp import write_ssd
+
+
+def source_name(target: str) -> str:
+    return "src_" + target.replace(".", "_")
+
+
+def exported_structure(resolved: ResolvedScenario) -> SystemStructure:
+    """The scenario's system with a SignalSource component for every input signal."""
+    sysm = resolved.system
+    comps = [ComponentSpec(c.name, c.fmu, dict(c.parameters)) for c in sysm.components]
+    conns = list(sysm.connections)
+    for target, sig in resolved.experiment.inputs.items():
+        if sig.kind not in KINDS:
+            raise ScenarioError(f"signal {sig.kind!r} on {target} cannot be exported; exportable: {', '.join(KINDS)}")
+        params = {"kind": float(KINDS.index(sig.kind))}
+        params.update({k: float(v) for k, v in sig.args.items()})
+        comps.append(ComponentSpec(source_name(target), "SignalSource", params))
+        conns.append(Connection(f"{source_name(target)}.y", target))
+    return SystemStructure(sysm.name, comps, conns, sysm.description)
+
+
+def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fmu_dir: Path | None = None) -> Path:
+    """Write ``out/<name>.ssp`` and return its path."""
+    from fmpy import read_model_description
+
+    from .run import DEFAULT_FMU_DIR
+
+    fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
+    resolved = resolve_scenario(name, overrides or {})
+    structure = exported_structure(resolved)
+    # declare only the connected inputs and outputs: FMPy's simulate_ssp drives every declared input and
+    # mis-assigns values to unconnected ones (seen: load.T_ext received load.omega)
+    used = {ref for c in structure.connections for ref in (c.src, c.dst)}
+    used |= set(resolved.experiment.outputs) | set(resolved.experiment.headline)   # outputs to record
+    connectors = {}
+    for comp in structure.components:
+        path = fmu_dir / f"{comp.fmu}.fmu"
+        if not path.exists():
+            raise ScenarioError(f"missing FMU {path}; build it with: python build_fmus.py")
+        md = read_model_description(str(path))
+        connectors[comp.name] = {v.name: (v.causality, v.unit or "") for v in md.modelVariables
+                                 if (v.causality == "output" or (v.causality == "input" and
+                                                                 any(c.dst == f"{comp.name}.{v.name}"
+                                                                     for c in structure.connections)))
+                                 and f"{comp.name}.{v.name}" in used}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{name}.ssp"
+    with tempfile.TemporaryDirectory() as tmp:
+        ssd = Path(tmp) / "SystemStructure.ssd"
+        e = resolved.experiment
+        write_ssd(structure, ssd, connectors, start_time=e.start_time, stop_time=e.stop_time)
+        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
+            z.write(ssd, "SystemStructure.ssd")
+            for fmu in sorted({c.fmu for c in structure.components}):
+                z.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
+    return target
+
+
+def _read_ssd_from_ssp(ssp: Path) -> SystemStructure:
+    from .ssp import read_ssd
+
+    with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(ssp) as z:
+        z.extract("SystemStructure.ssd", tmp)
+        return read_ssd(Path(tmp) / "SystemStructure.ssd")
+
+
+def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[str]) -> np.ndarray:
+    """Run an exported .ssp in libcosim; record ``outputs`` ("instance.variable") at every step."""
+    from fmpy import read_model_description
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    structure = _read_ssd_from_ssp(ssp)
+    with tempfile.TemporaryDirectory() as tmp:
+        with zipfile.ZipFile(ssp) as z:
+            z.extractall(tmp)
+        h_ns = int(round(step_size * 1e9))
+        ex = CosimExecution.from_ssp_file(str(Path(tmp)), step_size=h_ns)
+        obs = CosimObserver.create_time_series(buffer_size=int(stop_time / step_size) + 10)
+        ex.add_observer(obs)
+        refs = []
+        for ref in outputs:
+            inst, var = ref.split(".", 1)
+            idx = ex.slave_index_from_instance_name(inst)
+            if idx is None:
+                raise ScenarioError(f"libcosim has no instance {inst!r}")
+            comp = structure.component(inst)
+            md = read_model_description(str(Path(tmp) / "resources" / f"{comp.fmu}.fmu"))
+            vr = next(v.valueReference for v in md.modelVariables if v.name == var)
+            obs.start_time_series(idx, vr, CosimVariableType.REAL)
+            refs.append((ref, idx, vr))
+        n = int(round(stop_time / step_size))
+        if not ex.simulate_until(n * h_ns):
+            raise RuntimeError("libcosim simulation failed")
+        cols = {}
+        times = None
+        for ref, idx, vr in refs:
+            t, _, vals = obs.time_series_real_samples(idx, vr, from_step=0, sample_count=n + 2)
+            cols[ref] = np.asarray(vals, dtype=float)
+            times = np.asarray(t, dtype=float) * 1e-9
+        del ex
+    out = np.zeros(times.size, dtype=[("time", "f8")] + [(r, "f8") for r in outputs])
+    out["time"] = times
+    for r in outputs:
+        out[r] = cols[r][:times.size]
+    return out
+
+
+def run_fmpy_ssp(ssp: Path, step_size: float, stop_time: float, outputs: list[str]) -> np.ndarray:
+    """Run an exported .ssp with ``fmpy.ssp.simulation.simulate_ssp``, the parameter bindings passed explicitly."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    structure = _read_ssd_from_ssp(ssp)
+    pset = ParameterSet()
+    pset.parameters = []
+    for comp in structure.components:
+        for name, value in comp.parameters.items():
+            pset.parameters.append(Parameter(name=f"{comp.name}.{name}", type="Real", value=value))
+    res = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step_size, parameter_set=pset)
+    # FMPy records the outputs after each step at the step's start time: shift to the end of the step
+    out = np.zeros(res.size, dtype=[("time", "f8")] + [(r, "f8") for r in outputs])
+    out["time"] = res["time"] + step_size
+    for r in outputs:
+        out[r] = res[r]
+    return out
+
+
+def compare(ours, theirs, columns: list[str]) -> dict[str, float]:
+    """Max difference / range of ours, per column, on our time grid (theirs interpolated)."""
+    out = {}
+    for c in columns:
+        b = np.interp(ours["time"], theirs["time"], theirs[c])
+        rng = float(np.ptp(ours[c]))
+        out[c] = float(np.max(np.abs(ours[c] - b)) / rng) if rng > 0 else float(np.max(np.abs(ours[c] - b)))
+    return out
+
+
+def clean(path: Path) -> None:
+    shutil.rmtree(path, ignore_errors=True)
