@@ -1,4 +1,4 @@
-"""Command line: ``python -m scenarios {list,run,run-all,reproduce,calibrate,bench} ...``.
+"""Command line: ``python -m scenarios {list,run,run-all,reproduce,calibrate,export,bench} ...``.
 
 Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
@@ -100,6 +100,19 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from .interop import export_ssp
+
+    overrides = _parse_sets(args.set)
+    if args.container:
+        from .container import export_container
+        path = export_container(args.name, Path(args.out), overrides, Path(args.fmus))
+    else:
+        path = export_ssp(args.name, Path(args.out), overrides, Path(args.fmus))
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import BENCHMARKS, main
 
@@ -150,6 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--targets", default="simulated", help="simulated (default) | experiment")
     pc.add_argument("--write", action="store_true", help="make the result the default parameter file")
     pc.set_defaults(func=cmd_calibrate)
+    pe = sub.add_parser("export", help="write a self-contained .ssp (or one container FMU) of a scenario",
+                        description="Write DIR/NAME.ssp: the FMUs, SystemStructure.ssd with connections and parameter "
+                                    "bindings (overrides applied) and a SignalSource FMU per input signal. With "
+                                    "--container: DIR/NAME.fmu, one FMU holding the whole scenario.")
+    pe.add_argument("name", help="scenario name")
+    pe.add_argument("--set", action="append", metavar="KEY=VALUE", help="as for run")
+    pe.add_argument("--out", default="out", help="output folder (default: out)")
+    pe.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    pe.add_argument("--container", action="store_true", help="one container FMU instead of an .ssp")
+    pe.set_defaults(func=cmd_export)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")

@@ -1,0 +1,122 @@
+"""The FMUs and scenarios in FMI tools nobody on the team wrote: libcosim, FMPy's SSP runner, a C host."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios.catalogue import resolve_scenario
+from scenarios.interop import compare, export_ssp, run_fmpy_ssp, run_libcosim
+from scenarios.run import simulate
+from scenarios.ssp import validate
+
+#: scenarios exported and run elsewhere, with a command step after t = 0 (FMPy's runner starts every
+#: connection at 0, so a step exactly at t = 0 would only show its startup convention)
+CASES = [
+    ("velocity_open_loop", dict(stop_time=0.3, step_time=0.01)),
+    ("force_step", dict(stop_time=0.06, step_time=0.01)),
+    ("velocity_step", dict(stop_time=0.3, step_time=0.01, controller="feedback_linearization")),
+    ("force_p_control", dict(stop_time=0.06, step_time=0.01, Kp=2.7e-3)),
+]
+
+
+def ours(name, over, fmu_dir):
+    rs = resolve_scenario(name, dict(over, output_interval=rs_step(name, over)))
+    r = simulate(rs, fmu_dir)
+    assert r.ok, r.error
+    return rs, r
+
+
+def rs_step(name, over):
+    return resolve_scenario(name, over).experiment.step_size
+
+
+@pytest.fixture(scope="module")
+def exported(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ssp")
+    return {name: export_ssp(name, out, over, fmu_dir) for name, over in CASES}
+
+
+def test_export_is_self_contained_and_valid(exported, tmp_path):
+    for name, ssp in exported.items():
+        with zipfile.ZipFile(ssp) as z:
+            names = z.namelist()
+            z.extractall(tmp_path / name)
+        assert "SystemStructure.ssd" in names and any(n.startswith("resources/") and n.endswith(".fmu") for n in names)
+        assert validate(tmp_path / name / "SystemStructure.ssd") == []
+
+
+@pytest.mark.parametrize("name, over", CASES)
+def test_libcosim_runs_the_export(fmu_dir, exported, name, over):
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    rs, r = ours(name, over, fmu_dir)
+    theirs = run_libcosim(exported[name], rs.experiment.step_size, rs.experiment.stop_time, rs.experiment.headline)
+    errs = compare(r.signals, theirs, rs.experiment.headline)
+    assert max(errs.values()) < 0.01, errs
+    assert all(np.all(np.isfinite(theirs[c])) for c in rs.experiment.headline)
+
+
+@pytest.mark.parametrize("name, over", CASES)
+def test_fmpy_ssp_runner_runs_the_export(fmu_dir, exported, name, over):
+    rs, r = ours(name, over, fmu_dir)
+    theirs = run_fmpy_ssp(exported[name], rs.experiment.step_size, rs.experiment.stop_time, rs.experiment.headline)
+    errs = compare(r.signals, theirs, rs.experiment.headline)
+    assert max(errs.values()) < 0.01, errs
+
+
+def test_parameter_bindings_reach_libcosim(fmu_dir, tmp_path):
+    """An override travels in the SSD: a softer spool gives a different response in libcosim too."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    over = dict(stop_time=0.03, step_time=0.005, **{"valve.spool_damping": 3000.0})
+    ssp = export_ssp("force_step", tmp_path, over, fmu_dir)
+    rs, r = ours("force_step", over, fmu_dir)
+    theirs = run_libcosim(ssp, 1e-4, 0.03, ["cylinder.F"])
+    assert compare(r.signals, theirs, ["cylinder.F"])["cylinder.F"] < 0.01
+
+
+def _libpython() -> str | None:
+    libdir, name = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY")
+    for cand in (Path(libdir or "") / (name or ""), Path(libdir or "") / f"libpython{sys.version_info.major}."
+                 f"{sys.version_info.minor}.so.1.0"):
+        if cand.is_file():
+            return str(cand)
+    return None
+
+
+def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path):
+    """A C program (the stand-in for OpenModelica/Simulink) dlopens the Servovalve FMU and steps it."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler on this machine (cc/gcc)")
+    lib = _libpython()
+    if lib is None:
+        pytest.skip("this Python has no shared libpython to load into a C host")
+    import fmpy
+    from fmpy import read_model_description
+
+    include = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "host"
+    src = Path(__file__).parent / "native" / "host.c"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(src), f"-I{include}", "-ldl"], check=True)
+    fmu = fmu_dir / "Servovalve.fmu"
+    unz = tmp_path / "sv"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unz)
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    env = dict(os.environ, HYDROSERVO_LIBPYTHON=lib)
+    out = subprocess.run([str(exe), str(unz), md.coSimulation.modelIdentifier, md.guid, str(vr["u"]), "2.0", "100",
+                          "0.001", str(vr["x_v"]), str(vr["Q_L"])], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    x_v, q = (float(v) for v in out.stdout.split())
+    ref = fmpy.simulate_fmu(str(fmu), stop_time=0.1, step_size=0.001, start_values={"u": 2.0})
+    # FMPy steps with sizes t_{k+1} - t_k, which differ from 0.001 in the last bits
+    assert x_v == pytest.approx(ref["x_v"][-1], rel=1e-12) and q == pytest.approx(ref["Q_L"][-1], rel=1e-12)
