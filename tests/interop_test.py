@@ -120,3 +120,20 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path):
     ref = fmpy.simulate_fmu(str(fmu), stop_time=0.1, step_size=0.001, start_values={"u": 2.0})
     # FMPy steps with sizes t_{k+1} - t_k, which differ from 0.001 in the last bits
     assert x_v == pytest.approx(ref["x_v"][-1], rel=1e-12) and q == pytest.approx(ref["Q_L"][-1], rel=1e-12)
+
+
+@pytest.mark.parametrize("name, over", [CASES[0], CASES[3]])
+def test_container_fmu_runs_in_fmpy(fmu_dir, tmp_path, name, over):
+    """One FMU holding the whole (closed-loop) scenario, run by `fmpy simulate`, validated, same result."""
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from scenarios.container import export_container
+
+    fmu = export_container(name, tmp_path, over, fmu_dir)
+    assert validate_fmu(str(fmu)) == []
+    rs, r = ours(name, over, fmu_dir)
+    h = rs.experiment.step_size
+    res = fmpy.simulate_fmu(str(fmu), stop_time=rs.experiment.stop_time, step_size=h, output_interval=h)
+    errs = compare(r.signals, res, rs.experiment.headline)
+    assert max(errs.values()) < 0.01, errs
