@@ -1,4 +1,4 @@
-"""Command line: ``python -m scenarios {list,run,run-all,reproduce,calibrate,export,bench} ...``.
+"""Command line: ``python -m scenarios {list,run,run-all,reproduce,calibrate,export,sweep,bench} ...``.
 
 Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
@@ -113,6 +113,39 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import default_of, parse_grid, parse_samples, run_sweep, summarize
+
+    out = Path(args.out)
+    common = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=Path(args.fmus),
+                  progress=not args.quiet)
+    if args.study:
+        from .studies import STUDIES
+        if args.study not in STUDIES:
+            raise ScenarioError(f"unknown study {args.study!r}; valid: {', '.join(STUDIES)}")
+        fn = STUDIES[args.study]
+        extra = {"runs": args.runs} if args.study == "kim_robustness" and args.runs else {}
+        print(fn(out, **extra, **common))
+        return 0
+    if not args.name:
+        raise ScenarioError("sweep needs a scenario name or --study")
+    base = _parse_sets(args.set)
+    if args.grid and args.sample:
+        raise ScenarioError("use --grid or --sample, not both")
+    if args.grid:
+        points, kind = parse_grid(args.grid), "grid"
+    elif args.sample:
+        if not args.runs:
+            raise ScenarioError("--sample needs --runs N")
+        points, kind = parse_samples(args.sample, args.runs, lambda k: default_of(args.name, k), args.seed), "sample"
+    else:
+        raise ScenarioError("sweep needs --grid or --sample")
+    points = [dict(base, **p) for p in points]
+    result = run_sweep(args.name, points, out, **common)
+    print(summarize(result, kind))
+    return 1 if result.failed else 0
+
+
 def cmd_bench(args) -> int:
     from .bench import BENCHMARKS, main
 
@@ -120,6 +153,10 @@ def cmd_bench(args) -> int:
     for n in names or []:
         if n not in BENCHMARKS:
             raise ScenarioError(f"no benchmark {n!r}; valid: {', '.join(BENCHMARKS)}")
+    if args.sweep:
+        from .bench import bench_sweep
+        bench_sweep(args.sweep, Path(args.fmus))
+        return 0
     main(names, Path(args.fmus), args.repeat)
     return 0
 
@@ -173,10 +210,30 @@ def build_parser() -> argparse.ArgumentParser:
     pe.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
     pe.add_argument("--container", action="store_true", help="one container FMU instead of an .ssp")
     pe.set_defaults(func=cmd_export)
+    ps = sub.add_parser("sweep", help="parameter grid or Monte Carlo of a scenario on Dask",
+                        description="Run a grid (--grid key=start:stop:count[:log]) or a sample (--sample "
+                                    "key=uniform(a,b)|normal(mu,sigma)|rel(f)|choice(a|b) with --runs N) of a scenario "
+                                    "on a local Dask cluster (--workers, default one per core) or an existing one "
+                                    "(--scheduler ADDRESS). Every run is written as it completes; re-running skips "
+                                    "finished runs. --study cho_kp | kim_robustness runs a shipped design study.")
+    ps.add_argument("name", nargs="?", help="scenario name")
+    ps.add_argument("--grid", action="append", metavar="KEY=START:STOP:COUNT[:log]")
+    ps.add_argument("--sample", action="append", metavar="KEY=DIST")
+    ps.add_argument("--runs", type=int, help="number of samples (per controller for kim_robustness)")
+    ps.add_argument("--seed", type=int, default=1, help="random seed of --sample (default 1)")
+    ps.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed settings for every run")
+    ps.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    ps.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    ps.add_argument("--study", help="cho_kp | kim_robustness")
+    ps.add_argument("--out", default="out/sweep", help="output folder (default: out/sweep)")
+    ps.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    ps.add_argument("--quiet", action="store_true", help="no progress bar")
+    ps.set_defaults(func=cmd_sweep)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
     pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
+    pb.add_argument("--sweep", type=int, metavar="RUNS", help="instead: sweep throughput on 1 and 2 workers")
     pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")
     pb.set_defaults(func=cmd_bench)
     return p

@@ -1,0 +1,187 @@
+"""The two design studies shipped as examples (``python -m scenarios sweep --study NAME``).
+
+* ``cho_kp`` -- Cho's P force loop swept over K_p by co-simulation; the steady-state error and the stability
+  boundary found by simulation beside the root-locus prediction of the linear model G_fu.
+* ``kim_robustness`` -- Monte Carlo of Kim & Chang's three controllers with +-20 % errors in the friction
+  and leakage coefficients, bulk modulus, valve time constant and inertia of the *plant* (the controllers
+  keep the nominal model), the robustness study the paper's conclusion (5) asks for.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .sweep import parse_grid, run_sweep, summarize
+
+#: the root locus is a continuous, unsaturated analysis: sample at the plant step and open the amplifier limit
+CHO_KP = dict(scenario="force_p_control",
+              base={"reference": 200.0, "stop_time": 0.2, "controller.sample_time": 1e-4, "controller.step": 1e-4,
+                    "controller.u_min": -1e6, "controller.u_max": 1e6},
+              grid="Kp=5e-4:100:30:log")
+KIM_FACTORS = {
+    "friction": ("motor.friction_b0", "motor.friction_b1", "motor.friction_b2"),
+    "leakage": ("motor.leakage_c0", "motor.leakage_c1"),
+    "bulk_modulus": ("motor.bulk_modulus",),
+    "valve_time_constant": ("servovalve.time_constant",),
+    "inertia": ("motor.rotor_inertia",),
+}
+KIM_BASE = dict(reference=50.0, load_torque=5.0, load_on=1.0, load_off=1.5, stop_time=2.0)
+CONTROLLERS = ("feedback_linearization", "taylor", "taylor_integral")
+
+
+def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True) -> str:
+    import control
+
+    from components.cho_linear import g_fu
+    from .reproduce_cho import linear_model
+
+    points = [dict(CHO_KP["base"], **p) for p in parse_grid([CHO_KP["grid"]])]
+    res = run_sweep(CHO_KP["scenario"], points, out, workers, scheduler, fmu_dir, progress)
+    g = g_fu(linear_model())
+    g0 = float(control.dcgain(g))
+    ks = np.geomspace(1e-4, 1e3, 4000)
+    stable = [bool(np.all(np.real(control.feedback(k * g, 1).poles()) < 0)) for k in ks]
+    k_crit = float(ks[np.argmin(stable)]) if not all(stable) else math.inf
+    ok = sorted((r for r in res.records if r["status"] == "ok"), key=lambda r: r["settings"]["Kp"])
+    # unstable: the force oscillation still grows at the end of the run, or the FMUs stop on non-finite values
+    # (or it swings into a limit cycle bounded by the end stops: overshoot beyond 100 %)
+    sim_unstable = [r["settings"]["Kp"] for r in ok if r["metrics"].get("tail_growth", 1.0) > 1.05
+                    or r["metrics"].get("overshoot_pct", 0.0) > 100.0]
+    sim_unstable += [r["settings"]["Kp"] for r in res.records if r["status"] != "ok"]
+    pd = control.c2d(control.ss(g), CHO_KP["base"]["controller.sample_time"], "zoh")
+    stable_d = [bool(np.max(np.abs(control.feedback(k * pd, 1).poles())) < 1) for k in ks]
+    k_crit_d = float(ks[np.argmin(stable_d)]) if not all(stable_d) else math.inf
+    k_sim = min(sim_unstable) if sim_unstable else math.inf
+    rows = ["| K_p V/N | e_ss simulated | e_ss linear 1/(1+K G0) | overshoot % | growth at end | root locus stable |",
+            "|---|---|---|---|---|---|"]
+    for r in ok:
+        k = r["settings"]["Kp"]
+        if "steady_state_error" not in r["metrics"]:
+            continue
+        lin = 1 / (1 + k * g0)
+        st = bool(np.all(np.real(control.feedback(k * g, 1).poles()) < 0))
+        rows.append(f"| {k:.3g} | {r['metrics']['steady_state_error']:.4f} | {lin:.4f} | "
+                    f"{r['metrics']['overshoot_pct']:.1f} | {r['metrics']['tail_growth']:.3g} | {st} |")
+    text = "\n".join([
+        "# Cho P force loop: K_p sweep by co-simulation vs the root locus", "",
+        f"Linear model: stability limit K_p = {k_crit:.4g} V/N (continuous root locus crosses the imaginary axis), "
+        f"{k_crit_d:.4g} V/N for the loop sampled at 0.1 ms with zero-order hold (G_fu discretised). Simulation "
+        f"(controller sampled at the 0.1 ms plant step, no amplifier limit): first K_p of the grid whose force "
+        f"oscillation grows at the end of the run or swings beyond 100 % overshoot into the end stops, or whose FMUs "
+        f"stop: {k_sim:.4g} V/N. The instability sits at the 2.3 kHz hydraulic mode, where the 0.1 ms sampled "
+        "controller adds most of its phase lag (hence the sampled linear limit far below the continuous one), and "
+        "where the co-simulation's own first-order coupling lag (the valve sees the chamber pressures held for "
+        "0.1 ms) costs further margin: the co-simulated loop loses stability below the sampled linear limit. At "
+        "the thesis's gains (K_p <= 11.7e-3 V/N, 140 times lower) none of this matters.", "",
+        f"Steady-state error predicted as 1/(1 + K_p G_fu(0)), G_fu(0) = {g0:.4g} N/V.", ""] + rows + [""])
+    (Path(out) / "study.md").write_text(text)
+    _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d)
+    return summarize(res, "grid") + "\n" + (f"stability limit: continuous root locus {k_crit:.4g} V/N, sampled "
+                                            f"linear {k_crit_d:.4g} V/N, co-simulation {k_sim:.4g} V/N")
+
+
+def _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in ok if r["metrics"].get("tail_growth", 1.0) <= 1.05 and r["metrics"].get("overshoot_pct", 0) <= 100
+          and "steady_state_error" in r["metrics"]]
+    k = np.array([r["settings"]["Kp"] for r in ok])
+    e = np.array([r["metrics"]["steady_state_error"] for r in ok])
+    kk = np.geomspace(k.min(), k.max(), 200)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogx(k, 100 * e, "o", label="co-simulation")
+    ax.semilogx(kk, 100 / (1 + kk * g0), "-", label="linear: 1/(1 + K_p G_fu(0))")
+    for x, lab, st in ((k_crit, "root-locus limit", "--"), (k_crit_d, "sampled linear limit", "-."),
+                       (k_sim, "first growing run", ":")):
+        if math.isfinite(x):
+            ax.axvline(x, ls=st, color="r", label=f"{lab} {x:.3g}")
+    ax.set_xlabel("K_p [V/N]")
+    ax.set_ylabel("steady-state error [%]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(Path(out) / "cho_kp_study.png", dpi=110)
+    plt.close(fig)
+
+
+def kim_points(runs_per_controller: int, seed: int = 7) -> list[dict]:
+    from .reference import component_parameters
+    from .catalogue import resolve_scenario
+
+    base = resolve_scenario("velocity_step", {})
+    nominal = {}
+    for keys in KIM_FACTORS.values():
+        for key in keys:
+            inst, var = key.split(".", 1)
+            nominal[key] = float(component_parameters(base, inst)[var])
+    rng = np.random.default_rng(seed)
+    points = []
+    for i in range(runs_per_controller):
+        factors = {name: float(rng.uniform(0.8, 1.2)) for name in KIM_FACTORS}
+        for ctrl in CONTROLLERS:
+            p = dict(KIM_BASE, controller=ctrl)
+            for name, keys in KIM_FACTORS.items():
+                for key in keys:
+                    p[key] = nominal[key] * factors[name]
+            points.append(p)
+    return points
+
+
+def kim_robustness(out: Path, runs: int = 30, workers=None, scheduler=None, fmu_dir=None, progress=True) -> str:
+    points = kim_points(runs)
+    res = run_sweep("velocity_step", points, out, workers, scheduler, fmu_dir, progress)
+    ok = [r for r in res.records if r["status"] == "ok"]
+    stats = {}
+    for ctrl in CONTROLLERS:
+        rs = [r for r in ok if r["settings"]["controller"] == ctrl]
+        stats[ctrl] = {}
+        for m in ("ss_error_0p9s", "overshoot_pct", "recovery_s", "load_dip"):
+            v = np.array([r["metrics"].get(m, np.nan) for r in rs], dtype=float)
+            fin = v[np.isfinite(v)]
+            stats[ctrl][m] = dict(n=int(v.size), not_recovered=int(v.size - fin.size),
+                                  mean=float(np.mean(fin)) if fin.size else None,
+                                  p5=float(np.percentile(fin, 5)) if fin.size else None,
+                                  p95=float(np.percentile(fin, 95)) if fin.size else None)
+    (Path(out) / "study.json").write_text(json.dumps(stats, indent=2))
+    lines = ["# Kim & Chang robustness: +-20 % plant errors, nominal controllers", "",
+             f"{runs} random plants (uniform +-20 % on {', '.join(KIM_FACTORS)}), each with the three controllers; "
+             "R = 50 rad/s, 5 N.m from 1 s to 1.5 s.", "",
+             "| controller | metric | mean | 5 % | 95 % | not recovered |", "|---|---|---|---|---|---|"]
+    for ctrl, ms in stats.items():
+        for m, s in ms.items():
+            f = lambda x: "n/a" if x is None else f"{x:.4g}"
+            lines.append(f"| {ctrl} | {m} | {f(s['mean'])} | {f(s['p5'])} | {f(s['p95'])} | {s['not_recovered']} |")
+    (Path(out) / "study.md").write_text("\n".join(lines) + "\n")
+    _plot_kim(out, ok)
+    return summarize(res, "sample")
+
+
+def _plot_kim(out, ok):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5))
+    for ax, m in zip(axes, ("ss_error_0p9s", "overshoot_pct", "recovery_s")):
+        for ctrl in CONTROLLERS:
+            v = np.array([r["metrics"].get(m, np.nan) for r in ok if r["settings"]["controller"] == ctrl], float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                ax.hist(v, bins=20, alpha=0.5, label=ctrl)
+        ax.set_xlabel(m)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(Path(out) / "kim_robustness_study.png", dpi=110)
+    plt.close(fig)
+
+
+STUDIES = {"cho_kp": cho_kp, "kim_robustness": kim_robustness}

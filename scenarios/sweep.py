@@ -1,0 +1,333 @@
+"""Design studies: parameter grids and Monte Carlo samples of a scenario, run on Dask.
+
+``python -m scenarios sweep NAME --grid key=start:stop:count[:log] ... | --sample key=dist ... --runs N
+[--workers N | --scheduler ADDRESS] --out DIR``
+
+* Execution: ``dask.distributed`` -- a local cluster of worker processes (one per core by default) or an
+  existing cluster given its scheduler address.  Each worker process extracts and loads the FMUs once (the
+  master's per-process cache) and reuses them for every run it gets.
+* Nothing lost: every finished run is written at once (``runs/<id>.json`` with its settings and metrics, and
+  ``runs/<id>.csv`` with its signals), keyed by a hash of scenario and settings; ``index.csv`` lists them all
+  and is rewritten as runs complete.  Running the same sweep again skips what is finished.  A failed run (an
+  FMU error or a worker that died) is retried once by Dask, then recorded with its error; the others go on.
+* Feedback: a progress bar with ETA, then a summary table and plots (metric against parameter for grids,
+  histograms for samples) and the throughput in runs per second.
+
+Distributions for ``--sample``: ``uniform(a,b)``, ``normal(mu,sigma)``, ``rel(f)`` (uniform within +-f of the
+scenario's default value of that key), ``choice(a|b|c)``.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .model import ScenarioError
+
+SWEEP_VERSION = 1
+
+
+# --- what a run computes ---------------------------------------------------------------------------------
+def scenario_metrics(name: str, resolved, result) -> dict[str, float]:
+    """Metrics of one run: final and extreme values of the headline signals, plus the scenario's own."""
+    m: dict[str, float] = {}
+    sig = result.signals
+    for col in resolved.experiment.headline:
+        v = sig[col]
+        m[f"{col}.final"] = float(v[-1])
+        m[f"{col}.max"] = float(np.max(v))
+    # growth of the oscillation of the first headline signal: > 1 means it is growing (unstable)
+    h0 = sig[resolved.experiment.headline[0]]
+    n10 = max(2, h0.size // 10)
+    prev, last = np.ptp(h0[-2 * n10:-n10]), np.ptp(h0[-n10:])
+    m["tail_growth"] = float(last / prev) if prev > 0 else (math.inf if last > 0 else 1.0)
+    if "controller.r" in sig.dtype.names:
+        r = float(sig["controller.r"][-1])
+        y = sig["motor.omega"] if "motor.omega" in sig.dtype.names else sig["cylinder.F"]
+        if r:
+            m["steady_state_error"] = float((r - y[-1]) / r)
+            before = sig["time"] < (resolved.values.get("load_on", math.inf) if resolved.values.get("load_torque")
+                                    else math.inf)
+            m["overshoot_pct"] = float(100 * max(0.0, (np.max(y[before]) - r) / abs(r)))
+            tail = sig["time"] >= sig["time"][-1] - 0.05
+            m["settled"] = float(np.ptp(y[tail]) < 0.01 * abs(r))
+    if name == "velocity_step" and resolved.values.get("load_torque"):
+        from .reproduce_kim import Run, step_metrics
+        v = resolved.values
+        run = Run("sweep", "", "", v["reference"], v["load_torque"], v["load_on"], v["load_off"])
+        km = step_metrics(sig["time"], sig["motor.omega"], sig["itae.omega"], run, sig["ideal.omega"])
+        m["load_dip"] = km["load_dip"] if km["load_dip"] is not None else math.nan
+        m["recovery_s"] = km["recovery_s"] if km["recovery_s"] is not None else math.nan
+        m["ss_error_0p9s"] = km["ss_error_0p9s"]
+    return m
+
+
+def run_id(name: str, settings: dict[str, Any]) -> str:
+    text = json.dumps([name, sorted((k, float(v) if isinstance(v, (int, float)) else v) for k, v in
+                                    settings.items())], sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None) -> dict:
+    """Run one point of a sweep and write its files (called on a Dask worker). Raises on failure."""
+    from .catalogue import resolve_scenario
+    from .run import simulate, write_csv
+
+    rid = run_id(name, settings)
+    runs = Path(out) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    resolved = resolve_scenario(name, settings)
+    result = simulate(resolved, Path(fmu_dir) if fmu_dir else None)
+    if result.error:
+        raise RuntimeError(result.error)
+    metrics = scenario_metrics(name, resolved, result)
+    write_csv(result, runs / f"{rid}.csv")
+    record = dict(id=rid, scenario=name, settings=settings, metrics=metrics, status="ok",
+                  wall_s=time.perf_counter() - t0, worker_pid=os.getpid())
+    tmp = runs / f"{rid}.json.tmp"
+    tmp.write_text(json.dumps(record, indent=1, default=float))
+    tmp.replace(runs / f"{rid}.json")                 # atomic: a half-written result never counts as done
+    return record
+
+
+# --- the points ------------------------------------------------------------------------------------------
+def parse_grid(items: list[str]) -> list[dict[str, float]]:
+    axes = []
+    for item in items:
+        key, _, spec = item.partition("=")
+        parts = spec.split(":")
+        if not key or len(parts) not in (3, 4):
+            raise ScenarioError(f"--grid {item!r}: expected key=start:stop:count[:log]")
+        try:
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except ValueError:
+            raise ScenarioError(f"--grid {item!r}: start, stop must be numbers and count an integer") from None
+        if n < 1:
+            raise ScenarioError(f"--grid {item!r}: count must be >= 1")
+        if len(parts) == 4:
+            if parts[3] != "log" or a <= 0 or b <= 0:
+                raise ScenarioError(f"--grid {item!r}: ':log' needs positive start and stop")
+            values = np.geomspace(a, b, n)
+        else:
+            values = np.linspace(a, b, n)
+        axes.append((key, [float(v) for v in values]))
+    points = [{}]
+    for key, values in axes:
+        points = [dict(p, **{key: v}) for p in points for v in values]
+    return points
+
+
+_DIST = re.compile(r"^(uniform|normal|rel|choice)\((.*)\)$")
+
+
+def parse_samples(items: list[str], runs: int, defaults: Callable[[str], float], seed: int = 1) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    draws: dict[str, list] = {}
+    for item in items:
+        key, _, spec = item.partition("=")
+        m = _DIST.match(spec.strip())
+        if not key or not m:
+            raise ScenarioError(f"--sample {item!r}: expected key=uniform(a,b) | normal(mu,sigma) | rel(f) | "
+                                "choice(a|b|...)")
+        kind, args = m.group(1), m.group(2)
+        if kind == "choice":
+            options = [a.strip() for a in args.split("|") if a.strip()]
+            draws[key] = [options[i] for i in rng.integers(0, len(options), runs)]
+            continue
+        try:
+            nums = [float(a) for a in args.split(",")]
+        except ValueError:
+            raise ScenarioError(f"--sample {item!r}: arguments must be numbers") from None
+        if kind == "uniform" and len(nums) == 2:
+            draws[key] = list(rng.uniform(nums[0], nums[1], runs))
+        elif kind == "normal" and len(nums) == 2:
+            draws[key] = list(rng.normal(nums[0], nums[1], runs))
+        elif kind == "rel" and len(nums) == 1:
+            base = defaults(key)
+            draws[key] = list(base * (1 + rng.uniform(-nums[0], nums[0], runs)))
+        else:
+            raise ScenarioError(f"--sample {item!r}: wrong number of arguments for {kind}")
+    return [{k: (float(v[i]) if not isinstance(v[i], str) else v[i]) for k, v in draws.items()} for i in range(runs)]
+
+
+def default_of(name: str, key: str) -> float:
+    """The default value of a sweep key (named parameter or instance.parameter) of a scenario."""
+    from .catalogue import load_scenario
+    from .reference import component_parameters
+    from .catalogue import resolve_scenario
+
+    sc = load_scenario(name)
+    if key in sc.parameters:
+        return sc.parameters[key].default
+    if "." in key:
+        inst, var = key.split(".", 1)
+        return float(component_parameters(resolve_scenario(name, {}), inst)[var])
+    raise ScenarioError(f"rel() needs a default for {key!r}")
+
+
+# --- running -------------------------------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    out: Path
+    records: list[dict] = field(default_factory=list)
+    skipped: int = 0
+    failed: int = 0
+    wall_s: float = 0.0
+    new_runs: int = 0
+
+    @property
+    def runs_per_s(self) -> float:
+        return self.new_runs / self.wall_s if self.wall_s > 0 else math.nan
+
+
+def load_done(out: Path) -> dict[str, dict]:
+    done = {}
+    for f in (out / "runs").glob("*.json"):
+        try:
+            rec = json.loads(f.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if rec.get("status") == "ok" and (out / "runs" / f"{rec['id']}.csv").exists():
+            done[rec["id"]] = rec
+    return done
+
+
+def write_index(out: Path, records: list[dict]) -> None:
+    keys = sorted({k for r in records for k in r.get("settings", {})})
+    mkeys = sorted({k for r in records for k in r.get("metrics", {})})
+    tmp = out / "index.csv.tmp"
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["id", "status", "error"] + keys + mkeys + ["wall_s", "file"])
+        for r in sorted(records, key=lambda r: r["id"]):
+            s, m = r.get("settings", {}), r.get("metrics", {})
+            w.writerow([r["id"], r["status"], r.get("error", "")] + [s.get(k, "") for k in keys]
+                       + [m.get(k, "") for k in mkeys] + [r.get("wall_s", ""),
+                                                          f"runs/{r['id']}.csv" if r["status"] == "ok" else ""])
+    tmp.replace(out / "index.csv")
+
+
+def make_client(workers: int | None, scheduler: str | None):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    n = workers or os.cpu_count() or 1
+    import logging
+
+    # failed runs are reported in the index and the summary; keep the workers' own tracebacks out of the console
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.CRITICAL)
+    return Client(cluster), cluster
+
+
+def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None,
+              fmu_dir: Path | None = None, progress: bool = True, client=None) -> SweepResult:
+    """Run every point not yet finished in ``out``; write files as runs complete."""
+    from dask.distributed import as_completed
+
+    from .catalogue import resolve_scenario
+    from .run import DEFAULT_FMU_DIR, Progress
+
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    for p in points[:1]:
+        resolve_scenario(name, p)            # fail fast on bad keys, before any worker starts
+    fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
+    done = load_done(out)
+    todo = [p for p in points if run_id(name, p) not in done]
+    result = SweepResult(out, records=[done[run_id(name, p)] for p in points if run_id(name, p) in done],
+                         skipped=len(points) - len(todo))
+    (out / "sweep.json").write_text(json.dumps(dict(version=SWEEP_VERSION, scenario=name, points=points),
+                                               indent=1, default=float))
+    if not todo:
+        write_index(out, result.records)
+        return result
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = make_client(workers, scheduler)
+    bar = Progress(f"sweep {name}", delay=0.0) if progress else None
+    t0 = time.perf_counter()
+    try:
+        futures = {client.submit(run_point, name, p, str(out), str(fmu_dir), retries=1, pure=False): p for p in todo}
+        for i, fut in enumerate(as_completed(futures), start=1):
+            p = futures[fut]
+            try:
+                rec = fut.result()
+            except Exception as exc:    # the run failed twice (error, or its worker died)
+                rec = dict(id=run_id(name, p), scenario=name, settings=p, metrics={}, status="failed",
+                           error=str(exc).splitlines()[0][:300])
+                result.failed += 1
+                (out / "runs" / f"{rec['id']}.failed.json").write_text(json.dumps(rec, indent=1, default=float))
+            result.records.append(rec)
+            result.new_runs += 1
+            write_index(out, result.records)
+            if bar:
+                bar(i / len(todo))
+    finally:
+        result.wall_s = time.perf_counter() - t0
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return result
+
+
+# --- summary ----------------------------------------------------------------------------------------------
+def summarize(result: SweepResult, kind: str) -> str:
+    ok = [r for r in result.records if r["status"] == "ok"]
+    lines = [f"{len(result.records)} runs: {len(ok)} ok, {result.failed} failed, {result.skipped} already done; "
+             f"{result.new_runs} new in {result.wall_s:.1f} s = {result.runs_per_s:.2f} runs/s"]
+    if not ok:
+        return "\n".join(lines)
+    mkeys = sorted({k for r in ok for k in r["metrics"]})
+    lines.append(f"{'metric':<32} {'min':>12} {'mean':>12} {'max':>12}")
+    for k in mkeys:
+        v = np.array([r["metrics"].get(k, np.nan) for r in ok], dtype=float)
+        if np.all(np.isnan(v)):
+            continue
+        lines.append(f"{k:<32} {np.nanmin(v):12.4g} {np.nanmean(v):12.4g} {np.nanmax(v):12.4g}")
+    plot_summary(result, ok, mkeys, kind)
+    return "\n".join(lines)
+
+
+def plot_summary(result: SweepResult, ok: list[dict], mkeys: list[str], kind: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = sorted({k for r in ok for k in r["settings"] if isinstance(r["settings"][k], (int, float))})
+    show = [k for k in mkeys if not k.endswith(".max")][:6]
+    if not show:
+        return
+    fig, axes = plt.subplots(len(show), 1, figsize=(7, 2.2 * len(show) + 0.5), squeeze=False)
+    for ax, m in zip(axes[:, 0], show):
+        v = np.array([r["metrics"].get(m, np.nan) for r in ok], dtype=float)
+        if kind == "grid" and keys:
+            x = np.array([r["settings"][keys[0]] for r in ok], dtype=float)
+            order = np.argsort(x)
+            ax.plot(x[order], v[order], "o-", ms=3)
+            ax.set_xlabel(keys[0])
+            if np.all(x > 0) and x.max() / x.min() > 20:
+                ax.set_xscale("log")
+        else:
+            ax.hist(v[np.isfinite(v)], bins=20)
+            ax.set_xlabel(m)
+        ax.set_ylabel(m if kind == "grid" else "runs")
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(result.out / "summary.png", dpi=100)
+    plt.close(fig)
