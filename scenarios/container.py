@@ -11,7 +11,6 @@ variable comes first).
 from __future__ import annotations
 
 import json
-import shutil
 import tempfile
 import uuid
 import zipfile
@@ -115,7 +114,3 @@ def _fix_types(src: Path, dst: Path) -> None:
                         c["variableType"] = "Float64"
                 data = json.dumps(cfg, indent=2).encode()
             zout.writestr(item, data)
-
-
-def clean(path: Path) -> None:
-    shutil.rmtree(path, ignore_errors=True)

@@ -12,7 +12,6 @@ the FMUs, so the exported scenarios stay stable there.
 """
 from __future__ import annotations
 
-import shutil
 import tempfile
 import zipfile
 from pathlib import Path
@@ -163,7 +162,3 @@ def compare(ours, theirs, columns: list[str]) -> dict[str, float]:
         rng = float(np.ptp(ours[c]))
         out[c] = float(np.max(np.abs(ours[c] - b)) / rng) if rng > 0 else float(np.max(np.abs(ours[c] - b)))
     return out
-
-
-def clean(path: Path) -> None:
-    shutil.rmtree(path, ignore_errors=True)

@@ -259,17 +259,14 @@ class Master:
             inst = self._instance(name)
             k = hi / h
             inst.k = int(round(k)) if abs(k - round(k)) < 1e-6 * max(1.0, k) and round(k) >= 1 else 1
-        # recording
+        # recording: outputs by their slot, a connected input by the output that drives it
         self.record = list(e.outputs)
         for ref in self.record:
             if ref not in self.slot:
                 i, v = _split(ref)
                 self._instance(i).var(v, ("output", "input"))
-                if ref not in self.slot:
-                    # a connected input: record its driver
-                    src = next((c.src for c in self.system.connections if c.dst == ref), None)
-                    if src is None:
-                        raise ScenarioError(f"{ref} is an input that nothing drives; record its source instead")
+                if not any(c.dst == ref for c in self.system.connections):
+                    raise ScenarioError(f"{ref} is an input that nothing drives; record its source instead")
         self.units = {}
         for ref in self.record:
             i, v = _split(ref)

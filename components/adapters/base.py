@@ -13,7 +13,10 @@ or in ``build_fmus.py``:
 * get/set FMU state includes the physics state that is not a registered
   variable (integrator and controller memory), restored exactly;
 * bad parameters are refused at initialisation, NaN/Inf inputs at doStep, each
-  with a log message naming the variable, the value and the unit.
+  with an error log message naming the variable, the value and the unit; with the
+  guard layer in front (components/native/fmi2_guard.c) the call then returns
+  fmi2Error, without it (non-Linux builds) the adapter raises and pythonfmu
+  returns fmi2Fatal.
 """
 from __future__ import annotations
 
