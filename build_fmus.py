@@ -48,7 +48,7 @@ BASE_UNITS: dict[str, dict[str, int]] = {
     "rad": {}, "rad/s": dict(s=-1), "N.m": dict(kg=1, m=2, s=-2), "N.m.s/rad": dict(kg=1, m=2, s=-1),
     "N.m.s2/rad2": dict(kg=1, m=2), "N.m.s3/rad3": dict(kg=1, m=2, s=1), "kg.m2": dict(kg=1, m=2),
     "m3/rad": dict(m=3), "1": {}, "rad/s2": dict(s=-2), "rad/s3": dict(s=-3),
-    "rad/s4": dict(s=-4),
+    "rad/s4": dict(s=-4), "Pa/s": dict(kg=1, m=-1, s=-3),
 }
 
 

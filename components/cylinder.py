@@ -151,3 +151,8 @@ class DoubleActingCylinder:
             f, j = self.rhs(z[:4], z[4], qa, qb, load)
             z = exponential_euler_step(f, j, z, dt)
         return z[:4].copy()
+
+    def pressure_rates(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
+        """``(dp_A/dt, dp_B/dt)`` at state ``x`` with the port supplies (passed to the valve's spool)."""
+        f, _ = self.rhs(x, tau, qa, qb, load)
+        return float(f[0]), float(f[1])

@@ -142,32 +142,36 @@ class ProportionalPressureValve:
         return a, b
 
     def _discretisation(self, h: float):
-        """Exact zero-order-hold discretisation of the spool for step ``h``.
+        """Exact discretisation of the spool for step ``h`` with a driving force linear in time.
 
-        The spool is linear with a driving force that is constant over a step
-        (command and pressures held), so ``x(t+h) = Phi x(t) + Gamma f`` is
-        exact; it stays stable and accurate for the stiff spool pole
-        (about -1e5 1/s with the thesis-like damping) at any ``h``.
+        The spool is linear; over a step its force is ``f0 + f1*tau`` (command held, chamber pressures
+        extrapolated with their rates), so ``x(t+h) = Phi x + Gamma0 f0 + Gamma1 f1`` is exact and stays
+        stable and accurate for the stiff spool pole (about -1e5 1/s) at any ``h``.
         """
         hit = self._disc_cache.get(h)
         if hit is None:
             a, b = self.spool_matrices()
-            m = np.zeros((3, 3))
+            m = np.zeros((4, 4))
             m[:2, :2] = a * h
             m[:2, 2] = b * h
+            m[2, 3] = h            # the force's rate integrates into the force
             e = expm(m)
-            hit = (tuple(e[:2, :2].ravel()), (float(e[0, 2]), float(e[1, 2])))
+            # e[:2, 2] = int_0^h e^{A s} B ds;  e[:2, 3] = int_0^h e^{A (h - s)} B s ds (per unit rate)
+            hit = (tuple(e[:2, :2].ravel()), (float(e[0, 2]), float(e[1, 2])), (float(e[0, 3]), float(e[1, 3])))
             if len(self._disc_cache) > 64:
                 self._disc_cache.clear()
             self._disc_cache[h] = hit
         return hit
 
-    def spool_step(self, x: tuple[float, float], v_i: float, p_a: float, p_b: float, h: float) -> tuple[float, float]:
-        """Advance the spool state by ``h`` with inputs held (exact)."""
-        (p11, p12, p21, p22), (g1, g2) = self._discretisation(h)
+    def spool_step(self, x: tuple[float, float], v_i: float, p_a: float, p_b: float, h: float,
+                   dp_a_dt: float = 0.0, dp_b_dt: float = 0.0) -> tuple[float, float]:
+        """Advance the spool state by ``h``: command held, pressures ``p + dp/dt * tau`` (exact)."""
+        (p11, p12, p21, p22), (g1, g2), (r1, r2) = self._discretisation(h)
         f = self.spool_force(v_i, p_a, p_b)
+        df = -self.a_r * (dp_a_dt - dp_b_dt)
         x_s, v_s = x
-        return p11 * x_s + p12 * v_s + g1 * f, p21 * x_s + p22 * v_s + g2 * f
+        return (p11 * x_s + p12 * v_s + g1 * f + r1 * df,
+                p21 * x_s + p22 * v_s + g2 * f + r2 * df)
 
     def spool_equilibrium(self, v_i: float, p_a: float, p_b: float) -> float:
         """Static spool position for held inputs [m] (requires k_s > 0)."""

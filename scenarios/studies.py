@@ -73,9 +73,11 @@ def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True)
         f"oscillation grows at the end of the run or swings beyond 100 % overshoot into the end stops, or whose FMUs "
         f"stop: {k_sim:.4g} V/N. The instability sits at the 2.3 kHz hydraulic mode, where the 0.1 ms sampled "
         "controller adds most of its phase lag (hence the sampled linear limit far below the continuous one), and "
-        "where the co-simulation's own first-order coupling lag (the valve sees the chamber pressures held for "
-        "0.1 ms) costs further margin: the co-simulated loop loses stability below the sampled linear limit. At "
-        "the thesis's gains (K_p <= 11.7e-3 V/N, 140 times lower) none of this matters.", "",
+        "where the co-simulation's exchange costs further margin: inside one Jacobi sweep the cylinder receives "
+        "the valve's response to a new command one communication step later than in one ODE (the flow-rate "
+        "term compensates that only to first order), about 80 deg at 2.3 kHz and 0.1 ms. The co-simulated loop "
+        "therefore loses stability below the sampled linear limit. At the thesis's gains (K_p <= 11.7e-3 V/N, "
+        "140 times lower) none of this matters.", "",
         f"Steady-state error predicted as 1/(1 + K_p G_fu(0)), G_fu(0) = {g0:.4g} N/V.", ""] + rows + [""])
     (Path(out) / "study.md").write_text(text)
     _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d)

@@ -66,9 +66,12 @@ def test_no_step_size_diverges_force_system(fmu_dir):
         err = np.max(np.abs(f - b)) / np.ptp(ref["cylinder.F"])
         errors.append(err)
         assert np.all(np.isfinite(f)) and err < 0.01 * max(1.0, h / 1e-4), (h, err)
-    # first-order convergence, no band of anomalous error near pi/omega_h
-    ratio = np.array(errors) / np.array(SWEEP)
-    assert ratio.max() / ratio.min() < 3.0, dict(zip(SWEEP, errors))
+    err = dict(zip(SWEEP, errors))
+    # converges, and no band of anomalous error near pi/omega_h = 2.17e-4 s
+    assert err[1e-5] < err[1e-4] < err[1e-3], err
+    band = [e for h, e in err.items() if 1.88e-4 <= h <= 2.2e-4]
+    assert max(band) <= 2.0 * max(err[1.5e-4], err[3.3e-4]), err
+    assert max(e for h, e in err.items() if h <= 3.3e-4) < 1e-3, err
 
 
 def test_plain_zoh_cut_is_what_the_jacobian_coupling_fixes(fmu_dir):
@@ -102,3 +105,12 @@ def test_every_scenario_ten_times_step(fmu_dir, name):
     over = dict(step_size=10 * h, output_interval=10 * h)
     errs = max_rel_errors(name, over, fmu_dir, ref_overrides=dict(output_interval=10 * h))
     assert max(errs.values()) <= TOL_TEN_TIMES, errs
+
+
+@pytest.mark.parametrize("h", [2e-3, 5e-3])
+def test_force_system_stays_stable_at_large_steps(fmu_dir, h):
+    """The FMUs integrate their stiff states themselves: 5 ms exchange (50x the spool limit of RK4) is fine."""
+    r = simulate(resolve_scenario("force_step", dict(stop_time=0.4, step_size=h)), fmu_dir)
+    ref = simulate_reference(resolve_scenario("force_step", dict(stop_time=0.4, output_interval=h))).signals
+    assert r.ok and np.all(np.isfinite(r["cylinder.F"]))
+    assert r["cylinder.F"][-1] == pytest.approx(ref["cylinder.F"][-1], rel=0.01)

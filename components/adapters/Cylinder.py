@@ -33,6 +33,8 @@ class Cylinder(Fmi2Slave):
         Var("y", "m", "piston position"),
         Var("v", "m/s", "piston velocity"),
         Var("F", "N", "actuator force A_A p_A - A_B p_B - F_friction (eq. 3.3)"),
+        Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for the valve's spool)"),
+        Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for the valve's spool)"),
     )
 
     def build(self, params):
@@ -40,19 +42,23 @@ class Cylinder(Fmi2Slave):
         self.x = self.physics.initial_state()
         self._publish()
 
-    def _publish(self):
+    def _publish(self, h: float = 0.0):
         pa, pb, y, v = (float(c) for c in self.x)
         self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
         self.F = self.physics.actuator_force(self.x)
+        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports())
+
+    def _ports(self):
+        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt)
+        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt)
+        load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
+        return qa, qb, load
 
     def advance(self, t, h):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
-        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt)
-        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt)
-        load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
-        self.x = self.physics.step(self.x, h, qa, qb, load)
-        self._publish()
+        self.x = self.physics.step(self.x, h, *self._ports())
+        self._publish(h)
 
     def internal_state(self):
         return [float(c) for c in self.x]

@@ -11,6 +11,8 @@ class ProportionalValve(Fmi2Slave):
         Var("v_i", "V", "solenoid command voltage"),
         Var("p_A", "Pa", "pressure of chamber A (cylinder side 1)"),
         Var("p_B", "Pa", "pressure of chamber B (cylinder side 2)"),
+        Var("dpA_dt", "Pa/s", "rate of change of p_A (0: pressures held over the step)"),
+        Var("dpB_dt", "Pa/s", "rate of change of p_B (0: pressures held over the step)"),
     )
     OUTPUTS = (
         Var("x_s", "m", "spool position"),
@@ -42,7 +44,7 @@ class ProportionalValve(Fmi2Slave):
         self.Q_L = 0.5 * (f.q_a - f.q_b)
 
     def advance(self, t, h):
-        self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h)
+        self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt)
         self._publish()
 
     def internal_state(self):
