@@ -161,6 +161,14 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _io(parser: argparse.ArgumentParser, out: str = "out", quiet: bool = True) -> None:
+    """The options every producing command shares: --out, --fmus and (usually) --quiet."""
+    parser.add_argument("--out", default=out, help=f"output folder (default: {out})")
+    parser.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    if quiet:
+        parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m scenarios",
                                 description="Co-simulate the HydroServo FMU scenarios with FMPy.")
@@ -175,23 +183,17 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("name", help="scenario name (see: python -m scenarios list)")
     pr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="named parameter, stop_time, step_size, coupling, instance.step or instance.parameter")
-    pr.add_argument("--out", default="out", help="output folder (default: out)")
-    pr.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
-    pr.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    _io(pr)
     pr.set_defaults(func=cmd_run)
     pa = sub.add_parser("run-all", help="run every scenario with its defaults",
                         description="Run every scenario with its defaults; write DIR/NAME.csv and DIR/NAME.png each.")
-    pa.add_argument("--out", default="out", help="output folder (default: out)")
-    pa.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
-    pa.add_argument("--quiet", action="store_true", help="no progress bars")
+    _io(pa)
     pa.set_defaults(func=cmd_run_all)
     pp = sub.add_parser("reproduce", help="reproduce a paper: figures, CSVs, metrics.json, report.md",
                         description="Reproduce cho2001 or kim1992 with the FMU co-simulation: every figure as PNG "
                                     "(paper figure number in the name), the CSVs, metrics.json and report.md.")
     pp.add_argument("paper", help="cho2001 | kim1992")
-    pp.add_argument("--out", default="out", help="output folder (default: out)")
-    pp.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
-    pp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _io(pp)
     pp.set_defaults(func=cmd_reproduce)
     pc = sub.add_parser("calibrate", help="fit the thesis's unknown parameters (cho2001)",
                         description="Fit P_s, C_d, b_s, b_p and K_A*K_sol of Cho (2001) to the thesis's step and "
@@ -206,8 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "--container: DIR/NAME.fmu, one FMU holding the whole scenario.")
     pe.add_argument("name", help="scenario name")
     pe.add_argument("--set", action="append", metavar="KEY=VALUE", help="as for run")
-    pe.add_argument("--out", default="out", help="output folder (default: out)")
-    pe.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
+    _io(pe, quiet=False)
     pe.add_argument("--container", action="store_true", help="one container FMU instead of an .ssp")
     pe.set_defaults(func=cmd_export)
     ps = sub.add_parser("sweep", help="parameter grid or Monte Carlo of a scenario on Dask",
@@ -225,9 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     ps.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     ps.add_argument("--study", help="cho_kp | kim_robustness")
-    ps.add_argument("--out", default="out/sweep", help="output folder (default: out/sweep)")
-    ps.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs (default: fmus/)")
-    ps.add_argument("--quiet", action="store_true", help="no progress bar")
+    _io(ps, out="out/sweep")
     ps.set_defaults(func=cmd_sweep)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")

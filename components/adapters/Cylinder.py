@@ -9,6 +9,7 @@ from components.interfaces import FlowPort, TranslationalLoadPort
 class Cylinder(Fmi2Slave):
     description = "Double-acting cylinder: two compressible chambers, piston with friction and end stops (Cho 2001)"
     PARAMETERS = SPECS
+    PHYSICS = DoubleActingCylinder
     DEFAULTS = ("cho2001", "cylinder")
     INPUTS = (
         Var("Q_A", "m3/s", "flow into chamber A at p_A_lin"),
@@ -64,6 +65,4 @@ class Cylinder(Fmi2Slave):
         return [float(c) for c in self.x]
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = DoubleActingCylinder(self.parameter_set())
         self.x = np.array(state, dtype=float)

@@ -7,6 +7,7 @@ from components.interfaces import FlowPort, RotationalLoadPort
 class GearMotor(Fmi2Slave):
     description = "Gear motor with compressible volume, nonlinear leakage and friction (Kim & Chang 1992)"
     PARAMETERS = SPECS
+    PHYSICS = Physics
     DEFAULTS = ("kim1992", "gear_motor")
     INPUTS = (
         Var("Q_L", "m3/s", "valve load flow at p_lin"),
@@ -46,6 +47,4 @@ class GearMotor(Fmi2Slave):
         return list(self.x)
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = Physics(self.parameter_set())
         self.x = list(state)

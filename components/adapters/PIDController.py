@@ -6,6 +6,7 @@ from components.controllers import PID, PID_SPECS
 class PIDController(Fmi2Slave):
     description = "Digital PID with derivative filter and anti-windup, sampled at its own period, output held"
     PARAMETERS = PID_SPECS
+    PHYSICS = PID
     DEFAULTS = ("cho2001", "pid")
     INPUTS = (
         Var("r", "", "reference (unit of the measured quantity)"),
@@ -26,12 +27,7 @@ class PIDController(Fmi2Slave):
         self.e = self.physics.state[2]
 
     def internal_state(self):
-        c = self.physics.clock
-        return [c.t0, c.k, self.physics.u, list(self.physics.state)]
+        return self.sampled_state()
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = PID(self.parameter_set())
-        t0, k, u, st = state
-        c = self.physics.clock
-        c.t0, c.k, self.physics.u, self.physics.state = t0, int(k), u, list(st)
+        self.restore_sampled(state)

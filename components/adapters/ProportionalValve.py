@@ -6,6 +6,7 @@ from components.pressure_valve import SPECS, ProportionalPressureValve
 class ProportionalValve(Fmi2Slave):
     description = "Proportional pressure control valve with reaction pin and four underlapped throttles (Cho 2001)"
     PARAMETERS = SPECS
+    PHYSICS = ProportionalPressureValve
     DEFAULTS = ("cho2001", "pressure_valve")
     INPUTS = (
         Var("v_i", "V", "solenoid command voltage"),
@@ -51,6 +52,4 @@ class ProportionalValve(Fmi2Slave):
         return list(self.spool)
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = ProportionalPressureValve(self.parameter_set())
         self.spool = tuple(state)

@@ -6,6 +6,7 @@ from components.loads import ROTATIONAL_SPECS, RotationalLoad as Physics
 class RotationalLoad(Fmi2Slave):
     description = "Inertia with a step-profile or external load torque and damping; reports torque and impedance"
     PARAMETERS = ROTATIONAL_SPECS
+    PHYSICS = Physics
     DEFAULTS = ("kim1992", "rotational_load")
     INPUTS = (
         Var("omega", "rad/s", "shaft speed"),
@@ -28,7 +29,3 @@ class RotationalLoad(Fmi2Slave):
 
     def advance(self, t, h):
         self._publish(t + h)
-
-    def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = Physics(self.parameter_set())

@@ -6,6 +6,7 @@ from components.servovalve import SPECS, Servovalve as Physics
 class Servovalve(Fmi2Slave):
     description = "Servovalve: first-order spool behind a VCCS, 4-way critical-centre orifice flow (Kim & Chang 1992)"
     PARAMETERS = SPECS
+    PHYSICS = Physics
     DEFAULTS = ("kim1992", "servovalve")
     INPUTS = (
         Var("u", "V", "command voltage to the VCCS"),
@@ -37,6 +38,4 @@ class Servovalve(Fmi2Slave):
         return [self.spool]
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = Physics(self.parameter_set())
         self.spool = state[0]

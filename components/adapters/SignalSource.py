@@ -6,6 +6,7 @@ from components.sources import DEFAULTS, SPECS, from_parameters
 class SignalSource(Fmi2Slave):
     description = "Signal source: constant, step, ramp, sine or step-or-sine; output y(t) at the end of each step"
     PARAMETERS = SPECS
+    PHYSICS = staticmethod(from_parameters)
     OUTPUTS = (Var("y", "", "signal value"),)
 
     @classmethod
@@ -18,7 +19,3 @@ class SignalSource(Fmi2Slave):
 
     def advance(self, t, h):
         self.y = self.physics(t + h)
-
-    def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = from_parameters(self.parameter_set())

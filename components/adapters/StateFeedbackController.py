@@ -7,6 +7,7 @@ class StateFeedbackController(Fmi2Slave):
     description = ("Digital state feedback with one-step-ahead estimator on the Brunovsky model; "
                    "mode 0 feedback linearisation, 1 Taylor, 2 Taylor + integrator (Kim & Chang 1992)")
     PARAMETERS = SPECS
+    PHYSICS = StateFeedback
     DEFAULTS = ("kim1992", "state_feedback")
     INPUTS = (
         Var("r", "rad/s", "speed reference"),
@@ -40,12 +41,7 @@ class StateFeedbackController(Fmi2Slave):
         self._publish()
 
     def internal_state(self):
-        c = self.physics.clock
-        return [c.t0, c.k, self.physics.u, list(self.physics.state)]
+        return self.sampled_state()
 
     def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = StateFeedback(self.parameter_set())
-        t0, k, u, st = state
-        c = self.physics.clock
-        c.t0, c.k, self.physics.u, self.physics.state = t0, int(k), u, list(st)
+        self.restore_sampled(state)

@@ -6,6 +6,7 @@ from components.loads import TRANSLATIONAL_SPECS, TranslationalLoad as Physics
 class TranslationalLoad(Fmi2Slave):
     description = "Spring-damper-mass load rigidly attached to a piston; reports force and impedance"
     PARAMETERS = TRANSLATIONAL_SPECS
+    PHYSICS = Physics
     DEFAULTS = ("cho2001", "translational_load")
     INPUTS = (
         Var("y", "m", "piston position"),
@@ -32,7 +33,3 @@ class TranslationalLoad(Fmi2Slave):
 
     def advance(self, t, h):
         self._publish()
-
-    def restore_internal(self, state):
-        if self.physics is None:
-            self.physics = Physics(self.parameter_set())

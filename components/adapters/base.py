@@ -9,7 +9,7 @@ or in ``build_fmus.py``:
 * every variable gets unit, description, limits and start value (written into
   modelDescription.xml by ``build_fmus.py`` from :meth:`HydroSlave.variable_table`);
 * outputs are ``initial="calculated"`` and ModelStructure lists them with
-  their true dependencies (:attr:`HydroSlave.FEEDTHROUGH`) and InitialUnknowns;
+  their true dependencies (none: outputs are computed at the end of each step) and InitialUnknowns;
 * get/set FMU state includes the physics state that is not a registered
   variable (integrator and controller memory), restored exactly;
 * bad parameters are refused at initialisation, NaN/Inf inputs at doStep, each
@@ -63,8 +63,8 @@ class HydroSlave(Fmi2Slave):
     DEFAULTS: tuple[str, str] = ("", "")
     INPUTS: tuple[Var, ...] = ()
     OUTPUTS: tuple[Var, ...] = ()
-    #: output name -> input names it depends on directly (within the same instant)
-    FEEDTHROUGH: dict[str, tuple[str, ...]] = {}
+    #: the physics class (or factory) built from the validated parameters
+    PHYSICS: Any = None
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
@@ -123,6 +123,16 @@ class HydroSlave(Fmi2Slave):
 
     def restore_internal(self, state: list) -> None:
         pass
+
+    def sampled_state(self) -> list:
+        """Internal state of a sampled controller: its clock and its memory."""
+        c = self.physics.clock
+        return [c.t0, c.k, self.physics.u, list(self.physics.state)]
+
+    def restore_sampled(self, state: list) -> None:
+        t0, k, u, st = state
+        c = self.physics.clock
+        c.t0, c.k, self.physics.u, self.physics.state = t0, int(k), u, list(st)
 
     # --- helpers -------------------------------------------------------------
     def parameter_set(self) -> ParameterSet:
@@ -211,4 +221,6 @@ class HydroSlave(Fmi2Slave):
             if var is not None and var.setter is not None:
                 var.setter(value)
         self.fmu_time = state.get("__time__", self.fmu_time)
+        if self.physics is None and self.PHYSICS is not None:   # restored before initialisation
+            self.physics = self.PHYSICS(self.parameter_set())
         self.restore_internal(state.get("__internal__", []))
