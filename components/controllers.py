@@ -60,6 +60,8 @@ class SampledController:
         self.clock = SampleClock(sample_time)
         self.state: list[float] = []
         self.u = 0.0
+        #: (state, u) from before the provisional first sample, until the first step retakes it
+        self.before_first: tuple[list[float], float] | None = None
 
     def reset(self) -> None:  # pragma: no cover - overridden
         self.state = []
@@ -76,8 +78,28 @@ class SampledController:
         self.update(inputs)
         return self.u
 
+    def initial_sample(self, t0: float, inputs: dict[str, float]) -> float:
+        """Take the sample at ``t0`` during initialisation, from the inputs set then.
+
+        FMI 2.0: after exitInitializationMode every output holds its start-time value, so a
+        master that exchanges only after the first step (a Jacobi master, a container) still sees
+        the first command.  The sample is provisional: the first step from ``t0`` takes it again
+        with the inputs set for that step (FMI lets a master set inputs at ``t0`` after
+        initialisation), so a master that sets them gets exactly a sample at ``t0``.
+        """
+        self.clock.t0, self.clock.k = t0, 0
+        self.before_first = (list(self.state), self.u)
+        self.sample(inputs)
+        self.clock.k = 1
+        return self.u
+
     def advance(self, t: float, h: float, inputs: dict[str, float]) -> float:
         """Take every sample due in ``[t, t+h)`` with ``inputs``; return the held output."""
+        if self.before_first is not None:
+            if abs(t - self.clock.t0) <= TIME_TOLERANCE * max(1.0, abs(t)):
+                self.state, self.u = list(self.before_first[0]), self.before_first[1]
+                self.clock.k = 0
+            self.before_first = None
         for _ in range(self.clock.due(t, h)):
             self.sample(inputs)
         return self.u

@@ -21,6 +21,23 @@ from typing import Iterable, Mapping
 PARAM_DIR = Path(__file__).resolve().parent / "params"
 
 
+def _read_param_files() -> dict[str, bytes]:
+    """Every parameter file, read once at import: inside an FMU the extraction folder may be deleted
+    after instantiation (``fmpy.simulate_fmu`` does that), so nothing may be read from it later."""
+    return {path.stem: path.read_bytes() for path in sorted(PARAM_DIR.glob("*.toml"))}
+
+
+_PARAM_FILES: dict[str, bytes] = _read_param_files()
+_PARSED: dict[str, dict] = {}
+
+
+def reload_parameter_files() -> None:
+    """Read the parameter files again (after a program rewrote one, e.g. ``calibrate --write``)."""
+    _PARAM_FILES.clear()
+    _PARAM_FILES.update(_read_param_files())
+    _PARSED.clear()
+
+
 class ParameterError(ValueError):
     """A parameter value is missing, malformed or outside its physical range."""
 
@@ -153,12 +170,12 @@ def load_paper(paper: str) -> dict[str, dict[str, ParamEntry]]:
 
     Sections whose name starts with ``meta`` are skipped.
     """
+    if paper in _PARSED:
+        return _PARSED[paper]
+    if paper not in _PARAM_FILES:
+        raise ParameterError(f"unknown parameter file {paper!r}; valid: {', '.join(sorted(_PARAM_FILES))}")
     path = PARAM_DIR / f"{paper}.toml"
-    if not path.exists():
-        choices = ", ".join(sorted(p.stem for p in PARAM_DIR.glob("*.toml")))
-        raise ParameterError(f"unknown parameter file {paper!r}; valid: {choices}")
-    with path.open("rb") as fh:
-        raw = tomllib.load(fh)
+    raw = tomllib.loads(_PARAM_FILES[paper].decode("utf-8"))
     out: dict[str, dict[str, ParamEntry]] = {}
     for section, entries in raw.items():
         if section.startswith("meta"):
@@ -168,6 +185,7 @@ def load_paper(paper: str) -> dict[str, dict[str, ParamEntry]]:
             if not isinstance(entry, dict) or not {"value", "unit", "source"} <= set(entry):
                 raise ParameterError(f"{path.name}: [{section}] {name} needs value, unit and source")
             out[section][name] = ParamEntry(float(entry["value"]), str(entry["unit"]), str(entry["source"]))
+    _PARSED[paper] = out
     return out
 
 

@@ -76,12 +76,56 @@ def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchL
     return BenchLine(name, cosim, mono, h, note, e.stop_time - e.start_time)
 
 
+FIXED_COST_SCRIPT = """
+import sys, time
+from scenarios.master import POOL
+from scenarios.run import run
+POOL.enabled = sys.argv[1] == "1"
+fmus = sys.argv[2] or None
+def once():
+    r = run("velocity_step", fmu_dir=fmus, stop_time=20 * 1e-4)
+    if r.error:
+        raise SystemExit(r.error)
+once()
+best = float("inf")
+for _ in range(int(sys.argv[3])):
+    t0 = time.perf_counter()
+    once()
+    best = min(best, time.perf_counter() - t0)
+print(best)
+"""
+
+
+def fixed_cost(fmu_dir: Path | None = None, repeat: int = 20) -> list[str]:
+    """Cost of a 20-step velocity_step run (5 FMUs), best of ``repeat``, in three set-ups, each in a
+    fresh process: every run instantiates and frees with pythonfmu alone (the guard's pool off:
+    ``HYDROSERVO_INSTANCE_POOL=0``), with the guard's pool of freed instances, and with the runner
+    keeping its instances and resetting them (the default)."""
+    import os
+    import subprocess
+    import sys
+
+    setups = [("instantiate_free_pythonfmu_only", "0", "0"), ("instantiate_free_guard_pool", "0", ""),
+              ("reset_kept_instances", "1", "")]
+    lines = []
+    for label, keep, guard_pool in setups:
+        env = dict(os.environ, HYDROSERVO_INSTANCE_POOL=guard_pool) if guard_pool else dict(os.environ)
+        out = subprocess.run([sys.executable, "-c", FIXED_COST_SCRIPT, keep, str(fmu_dir or ""), str(repeat)],
+                             capture_output=True, text=True, env=env, check=True)
+        lines.append(f"fixed_cost_{label}: ms_per_20_step_run={1e3 * float(out.stdout.split()[-1]):.1f}")
+    for line in lines:
+        print(line, flush=True)
+    return lines
+
+
 def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: int = 3) -> list[BenchLine]:
     lines = []
     for name in names or list(BENCHMARKS):
         line = bench_one(name, fmu_dir, repeat)
         print(line.line(), flush=True)
         lines.append(line)
+    if not names:
+        fixed_cost(fmu_dir)
     return lines
 
 

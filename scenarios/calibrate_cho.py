@@ -146,7 +146,7 @@ def write_defaults(cal: Calibration, path=None) -> None:
     ``components/params/cho2001.toml`` with their provenance."""
     import re
 
-    from components.parameters import PARAM_DIR
+    from components.parameters import PARAM_DIR, reload_parameter_files
 
     path = path or PARAM_DIR / "cho2001.toml"
     text = path.read_text()
@@ -169,3 +169,4 @@ def write_defaults(cal: Calibration, path=None) -> None:
                   f'scenarios/calibrate_cho.py from START; linear model reaches: {reached}"', text, count=1,
                   flags=re.M)
     path.write_text(text)
+    reload_parameter_files()

@@ -101,6 +101,8 @@ class CosimResult:
 
 
 class _Instance:
+    """One FMU instance: FMPy's slave, its callbacks and the master's buffers for it."""
+
     def __init__(self, name: str, file: _FMUFile):
         self.name = name
         self.file = file
@@ -113,6 +115,7 @@ class _Instance:
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         self.instantiated = False
         self.failed = False
+        self.key = (file.path, file.mtime, name)
         self.k = 1          # steps every k-th plant step
         self.inputs: list[tuple[str, int | Callable[[float], float]]] = []
         self.outputs: list[str] = []
@@ -123,6 +126,25 @@ class _Instance:
         self.messages.append(f"[{label}] {text}")
         del self.messages[:-20]
 
+    def start(self) -> None:
+        """Instantiate, or reset an instance kept from an earlier run."""
+        if self.instantiated:
+            self.slave.reset()
+        else:
+            self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
+            self.instantiated = True
+        self.messages.clear()
+
+    def release(self) -> None:
+        """Free (the master has terminated it, unless it failed: then FMI allows only fmi2FreeInstance)."""
+        if not self.instantiated:
+            return
+        try:
+            self.slave.freeInstance()
+        except Exception:
+            pass
+        self.instantiated = False
+
     def var(self, name: str, causalities: tuple[str, ...]):
         v = self.file.vars.get(name)
         if v is None or v.causality not in causalities:
@@ -131,6 +153,49 @@ class _Instance:
             raise ScenarioError(f"{self.name} ({self.file.md.modelName}) has no {kind} {name!r}; "
                                 f"valid: {', '.join(valid)}")
         return v
+
+
+class InstancePool:
+    """Instances kept between runs in one process, reset instead of freed and instantiated again.
+
+    A run takes an instance of the same FMU file (path and modification time) and instance name if
+    one is free, and gives it back, terminated, when it ends without error; the next run resets it
+    (fmi2Reset: the state of a fresh instance, parameters set again).  ``limit`` instances are kept
+    per key.  ``enabled = False`` makes every run instantiate and free (the bench's baseline).
+    """
+
+    def __init__(self, limit: int = 4):
+        self.limit = limit
+        self.enabled = True
+        self._free: dict[tuple, list[_Instance]] = {}
+
+    def take(self, name: str, file: _FMUFile) -> _Instance:
+        free = self._free.get((file.path, file.mtime, name)) if self.enabled else None
+        if not free:
+            return _Instance(name, file)
+        inst = free.pop()
+        inst.k, inst.failed = 1, False        # what the new run's plan sets again
+        inst.messages.clear()
+        return inst
+
+    def give_back(self, inst: _Instance) -> None:
+        """Keep ``inst`` (instantiated, terminated) for the next run, or free it."""
+        free = self._free.setdefault(inst.key, [])
+        if self.enabled and not inst.failed and len(free) < self.limit:
+            free.append(inst)
+            return
+        inst.release()
+
+    def clear(self) -> None:
+        """Free every kept instance."""
+        for free in self._free.values():
+            for inst in free:
+                inst.release()
+        self._free.clear()
+
+
+#: the process's instance pool (sweep workers keep their instances between runs through it)
+POOL = InstancePool()
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -170,8 +235,12 @@ class Master:
                 file = _FMUFile.get(path)
             except Exception as exc:  # a corrupt or foreign file
                 raise ScenarioError(f"invalid FMU {path}: {exc}") from None
-            self.instances[comp.name] = _Instance(comp.name, file)
-        self._plan()
+            self.instances[comp.name] = POOL.take(comp.name, file)
+        try:
+            self._plan()
+        except ScenarioError:
+            self._finish()
+            raise
 
     # --- set-up -------------------------------------------------------------------
     def _check_experiment(self) -> None:
@@ -281,109 +350,126 @@ class Master:
 
     # --- run ------------------------------------------------------------------------
     def run(self, progress: Callable[[float], None] | None = None) -> CosimResult:
-        """Initialise, step to ``stop_time`` and free every instance."""
+        """Initialise, step to ``stop_time`` and give every instance back (kept for the next run)."""
         e = self.experiment
-        t0, t_end, h = e.start_time, e.stop_time, e.step_size
-        n_steps = int(math.ceil((t_end - t0) / h - 1e-9))
-        grid = [t0 + n * h for n in range(n_steps)] + [t_end]
-        every = 1
-        if e.output_interval:
-            every = max(1, int(round(e.output_interval / h)))
+        t0, h = e.start_time, e.step_size
+        grid = self._time_grid()
+        n_steps = len(grid) - 1
+        every = max(1, int(round(e.output_interval / h))) if e.output_interval else 1
         rec_slots = [self._record_slot(r) for r in self.record]
-        rows = n_steps // every + 2
-        data = np.full((rows, 1 + len(rec_slots)), np.nan)
+        data = np.full((n_steps // every + 2, 1 + len(rec_slots)), np.nan)
         vals = [0.0] * len(self.slot)
-        row = 0
-        t = t0
-        current = None
+        self._where = ["initialisation", t0]
         wall0 = _time.perf_counter()
-        error = failed = None
+        error = None
+        row = 0
         try:
-            current = "instantiate"
-            for inst in self.instances.values():
-                current = inst.name
-                inst.slave.instantiate(callbacks=inst.callbacks, loggingOn=True)
-                inst.instantiated = True
-            for comp in self.system.components:
-                inst = self.instances[comp.name]
-                current = inst.name
-                inst.slave.setupExperiment(startTime=t0)
-                inst.slave.enterInitializationMode()
-                if comp.parameters:
-                    vrs = [inst.file.vars[p].valueReference for p in comp.parameters]
-                    inst.slave.setReal(vrs, [float(x) for x in comp.parameters.values()])
-                sig_inputs = [(n, d) for n, d in inst.inputs if callable(d)]
-                if sig_inputs:
-                    inst.slave.setReal([inst.file.vars[n].valueReference for n, _ in sig_inputs],
-                                       [d(t0) for _, d in sig_inputs])
-            for inst in self.instances.values():
-                current = inst.name
-                inst.slave.exitInitializationMode()
-                self._read(inst, vals)
-            for target, fn in self.signal_fns.items():
-                vals[self.slot[target]] = fn(t0)
-            data[row, 0] = t0
-            data[row, 1:] = [vals[s] for s in rec_slots]
-            row += 1
+            self._initialise(t0, vals)
+            data[0, 0], data[0, 1:] = t0, [vals[s] for s in rec_slots]
+            row = 1
             next_report = 0.0
-            signal_slots = [(self.slot[target], fn) for target, fn in self.signal_fns.items()]
-            rec_every = every
             for n in range(n_steps):
-                t = grid[n]
-                for slot, fn in signal_slots:
-                    vals[slot] = fn(t)
-                for group in self.groups:
-                    active = group if all(inst.k == 1 for inst in group) else [
-                        inst for inst in group if n % inst.k == 0]
-                    for inst in active:
-                        current = inst.name
-                        buf = inst.in_val
-                        i = 0
-                        for d in inst.in_sources:
-                            buf[i] = vals[d] if d.__class__ is int else d(t)
-                            i += 1
-                        if i:
-                            status = inst.c_set(inst.slave.component, inst.in_vr, i, buf)
-                            if status > 1:
-                                raise FMICallException("fmi2SetReal", status)
-                    for inst in active:
-                        current = inst.name
-                        hi = grid[n + inst.k if n + inst.k < n_steps else n_steps] - t
-                        status = inst.c_step(inst.slave.component, t, hi, fmi2True)
-                        if status > 1:
-                            raise FMICallException("fmi2DoStep", status)
-                    for inst in active:
-                        current = inst.name
-                        self._read(inst, vals)
-                t = grid[n + 1]
-                if (n + 1) % rec_every == 0 or n + 1 == n_steps:
-                    data[row, 0] = t
-                    data[row, 1:] = [vals[s] for s in rec_slots]
+                self._macro_step(n, grid, vals)
+                if (n + 1) % every == 0 or n + 1 == n_steps:
+                    data[row, 0], data[row, 1:] = grid[n + 1], [vals[s] for s in rec_slots]
                     row += 1
                 if progress is not None and (n + 1) / n_steps >= next_report:
                     progress((n + 1) / n_steps)
                     next_report += 0.01
-            if progress is not None:
-                progress(1.0)
         except FMICallException as exc:
-            inst = self.instances.get(current)
-            failed = current
-            reason = ""
-            if inst is not None:
-                inst.failed = True
-                errors = [m for m in inst.messages if m.startswith("[error]") and "Fatal py" not in m]
-                reason = errors[0][len("[error] "):] if errors else "; ".join(inst.messages[-2:])
-            error = f"{current} failed at t = {t:.9g} s in {exc.function}" + (f": {reason}" if reason else "")
+            error = self._failure(exc)
         finally:
-            self._free()
-        wall = _time.perf_counter() - wall0
+            self._finish()
         names = ["time"] + self.record
         out = np.zeros(row, dtype=[(nm, "f8") for nm in names])
         for j, nm in enumerate(names):
             out[nm] = data[:row, j]
-        units = {"time": "s", **self.units}
-        return CosimResult(out, units, error, t if error else None, failed, wall, n_steps,
-                           meta=dict(coupling=self.coupling, step_size=h, stop_time=t_end))
+        failed_at = self._where[1] if error else None
+        return CosimResult(out, {"time": "s", **self.units}, error, failed_at, self._where[0] if error else None,
+                           _time.perf_counter() - wall0, n_steps,
+                           meta=dict(coupling=self.coupling, step_size=h, stop_time=e.stop_time))
+
+    def _time_grid(self) -> list[float]:
+        e = self.experiment
+        n_steps = int(math.ceil((e.stop_time - e.start_time) / e.step_size - 1e-9))
+        return [e.start_time + n * e.step_size for n in range(n_steps)] + [e.stop_time]
+
+    def _initialise(self, t0: float, vals: list[float]) -> None:
+        """Instantiate (or reset), set parameters and the inputs' start values, exit initialisation."""
+        for inst in self.instances.values():
+            self._where[0] = inst.name
+            inst.start()
+        for comp in self.system.components:
+            inst = self.instances[comp.name]
+            self._where[0] = inst.name
+            inst.slave.setupExperiment(startTime=t0)
+            inst.slave.enterInitializationMode()
+            if comp.parameters:
+                vrs = [inst.file.vars[p].valueReference for p in comp.parameters]
+                inst.slave.setReal(vrs, [float(x) for x in comp.parameters.values()])
+            sig_inputs = [(n, d) for n, d in inst.inputs if callable(d)]
+            if sig_inputs:
+                inst.slave.setReal([inst.file.vars[n].valueReference for n, _ in sig_inputs],
+                                   [d(t0) for _, d in sig_inputs])
+        for target, fn in self.signal_fns.items():
+            vals[self.slot[target]] = fn(t0)
+        # leave initialisation against the execution order, each group with its connected inputs set
+        # from the start-time outputs of the groups after it: the controller (first in the order)
+        # then takes its provisional t0 sample from the plant's initial state, as at its first step
+        ready: set[int] = set(self.slot[t] for t in self.signal_fns)
+        for group in reversed(self.groups):
+            for inst in group:
+                self._where[0] = inst.name
+                known = [(vr, vals[d]) for (name, d), vr in zip(inst.inputs, inst.in_vr)
+                         if d.__class__ is int and d in ready]
+                if known:
+                    inst.slave.setReal([vr for vr, _ in known], [v for _, v in known])
+            for inst in group:
+                self._where[0] = inst.name
+                inst.slave.exitInitializationMode()
+                self._read(inst, vals)
+            ready.update(slot for inst in group for slot in inst.out_slots)
+
+    def _macro_step(self, n: int, grid: list[float], vals: list[float]) -> None:
+        """Step every group from grid[n]: Gauss-Seidel between groups, Jacobi inside one."""
+        t = grid[n]
+        n_steps = len(grid) - 1
+        self._where[1] = t
+        for target, fn in self.signal_fns.items():
+            vals[self.slot[target]] = fn(t)
+        for group in self.groups:
+            active = group if all(inst.k == 1 for inst in group) else [inst for inst in group if n % inst.k == 0]
+            for inst in active:
+                self._where[0] = inst.name
+                buf = inst.in_val
+                i = 0
+                for d in inst.in_sources:
+                    buf[i] = vals[d] if d.__class__ is int else d(t)
+                    i += 1
+                if i:
+                    status = inst.c_set(inst.slave.component, inst.in_vr, i, buf)
+                    if status > 1:
+                        raise FMICallException("fmi2SetReal", status)
+            for inst in active:
+                self._where[0] = inst.name
+                hi = grid[n + inst.k if n + inst.k < n_steps else n_steps] - t
+                status = inst.c_step(inst.slave.component, t, hi, fmi2True)
+                if status > 1:
+                    raise FMICallException("fmi2DoStep", status)
+            for inst in active:
+                self._where[0] = inst.name
+                self._read(inst, vals)
+
+    def _failure(self, exc: FMICallException) -> str:
+        """Mark the failed instance and say where and why the run stopped."""
+        current, t = self._where
+        inst = self.instances.get(current)
+        reason = ""
+        if inst is not None:
+            inst.failed = True
+            errors = [m for m in inst.messages if m.startswith("[error]") and "Fatal py" not in m]
+            reason = errors[0][len("[error] "):] if errors else "; ".join(inst.messages[-2:])
+        return f"{current} failed at t = {t:.9g} s in {exc.function}" + (f": {reason}" if reason else "")
 
     def _read(self, inst: _Instance, vals: list[float]) -> None:
         if inst.outputs:
@@ -393,17 +479,13 @@ class Master:
             for s, v in zip(inst.out_slots, inst.out_val):
                 vals[s] = v
 
-    def _free(self) -> None:
+    def _finish(self) -> None:
+        """Terminate the instances and give them back to the pool (a failed one is freed)."""
         for inst in self.instances.values():
-            if not inst.instantiated:
-                continue
-            if not inst.failed:   # FMI: after an error only fmi2FreeInstance (or fmi2Reset) may follow
+            if inst.instantiated and not inst.failed:
                 try:
                     inst.slave.terminate()
                 except Exception:
-                    pass
-            try:
-                inst.slave.freeInstance()
-            except Exception:
-                pass
-            inst.instantiated = False
+                    inst.failed = True
+            if inst.instantiated:
+                POOL.give_back(inst)

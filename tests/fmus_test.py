@@ -40,11 +40,19 @@ def test_validates_with_units_and_structure(fmu_dir, name):
 
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmu_carries_its_physics(fmu_dir, name):
+    """Code, parameter files and pythonfmu's runtime sit in one package named by its content hash;
+    no top-level module the host could share (components, pythonfmu, the adapter's own name)."""
     with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
         files = set(z.namelist())
-    assert f"resources/{name}.py" in files
-    assert "resources/components/parameters.py" in files
-    assert any(f.startswith("resources/components/params/") for f in files)
+        module = z.read("resources/slavemodule.txt").decode().strip()
+    package = module.rsplit("_", 1)[0]
+    assert module == f"{package}_{name}" and package.startswith("hydroservo_") and len(package) == 27
+    assert f"resources/{module}.py" in files
+    for rel in ("parameters.py", f"adapters/{name}.py", "params/cho2001.toml", "params/kim1992.toml",
+                "_pythonfmu/fmi2slave.py"):
+        assert f"resources/{package}/{rel}" in files
+    top = {f.split("/")[1] for f in files if f.startswith("resources/")}
+    assert top == {package, f"{module}.py", "slavemodule.txt"}
 
 
 def _slave(fmu_dir, name, instance="a"):
@@ -220,20 +228,42 @@ def test_non_finite_input_gives_error_not_nan(fmu_dir, value):
     s.freeInstance()
 
 
-def test_fmu_runs_from_another_directory(fmu_dir, tmp_path):
-    """A fresh process in an unrelated folder, with the repository not on sys.path."""
-    code = (
-        "import fmpy, sys\n"
-        f"r = fmpy.simulate_fmu({str(fmu_dir / 'GearMotor.fmu')!r}, stop_time=0.1, step_size=1e-4, "
-        "start_values={'Q_L': 1e-4})\n"
-        "assert 'components' not in sys.path[0]\n"
+BLOCK_PROJECT = """
+import sys
+class _Block:
+    # the FMU must need neither the project's package nor pythonfmu: refuse both
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("components", "pythonfmu", "scenarios"):
+            raise ImportError("blocked: " + name)
+sys.meta_path.insert(0, _Block())
+"""
+
+
+def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path):
+    """A fresh process in an unrelated folder in which importing ``components`` or ``pythonfmu`` fails:
+    the FMU runs on its bundled code alone, and the same FMU without its bundled package does not."""
+    import shutil
+    gutted = tmp_path / "GearMotor.fmu"
+    with zipfile.ZipFile(fmu_dir / "GearMotor.fmu") as zin, zipfile.ZipFile(gutted, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("resources/hydroservo_") or item.filename.endswith(".py") and \
+                    item.filename.count("/") == 1:
+                zout.writestr(item, zin.read(item.filename))
+    shutil.copy(fmu_dir / "GearMotor.fmu", tmp_path / "whole.fmu")
+    code = BLOCK_PROJECT + (
+        "import fmpy\n"
+        "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.1, step_size=1e-4, start_values={'Q_L': 1e-4})\n"
+        "assert not any('components' in m or m == 'pythonfmu' for m in sys.modules), sorted(sys.modules)\n"
         "print(r['omega'][-1])\n"
     )
     env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
-                         timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert math.isfinite(float(out.stdout.strip().splitlines()[-1]))
+    run = lambda fmu: subprocess.run([sys.executable, "-c", code, str(fmu)], cwd=tmp_path, capture_output=True,
+                                     text=True, env=env, timeout=120)
+    whole = run(tmp_path / "whole.fmu")
+    assert whole.returncode == 0, whole.stderr
+    assert float(whole.stdout.strip().splitlines()[-1]) > 1.0          # the motor turns under Q_L = 1e-4 m3/s
+    broken = run(gutted)
+    assert broken.returncode != 0 and "instantiate" in broken.stderr
 
 
 def test_readme_lists_every_fmu_variable():
@@ -279,21 +309,29 @@ def test_host_process_exits_cleanly(fmu_dir):
 
 
 def test_error_then_restore_a_saved_state(fmu_dir):
-    """After fmi2Error the instance refuses steps, but fmi2SetFMUstate brings it back (FMI 2.0 allows it)."""
-    s, vr = _slave(fmu_dir, "Cylinder")
-    _init(s, vr)
+    """After fmi2Error the instance refuses steps, but fmi2SetFMUstate brings it back (FMI 2.0 allows it)
+    to exactly where it was: the next step equals that of an instance that never failed."""
+    s, vr = _slave(fmu_dir, "Cylinder", "failing")
+    ok, _ = _slave(fmu_dir, "Cylinder", "healthy")
+    inputs = {"Q_A": 1e-5, "Q_B": -1e-5, "dQA_dpA": -1e-10, "dQB_dpB": -1e-10, "p_A_lin": 3.5e6,
+              "p_B_lin": 3.5e6, "k_load": 6.45e6}
+    _init(s, vr, inputs=inputs)
+    _init(ok, vr, inputs=inputs)
     s.doStep(0.0, 1e-4)
+    ok.doStep(0.0, 1e-4)
     state = s.getFMUstate()
-    ref = s.getReal([vr["p_A"]])
     s.setReal([vr["Q_A"]], [float("nan")])
     with pytest.raises(FMICallException):
         s.doStep(1e-4, 1e-4)
     with pytest.raises(FMICallException):
         s.doStep(1e-4, 1e-4)
     s.setFMUstate(state)
-    s.setReal([vr["Q_A"]], [0.0])
     s.doStep(1e-4, 1e-4)
-    assert s.getReal([vr["p_A"]]) != [float("nan")] and np.isfinite(s.getReal([vr["p_A"]])[0])
-    assert ref
-    s.terminate()
-    s.freeInstance()
+    ok.doStep(1e-4, 1e-4)
+    outs = [vr[k] for k in ("p_A", "p_B", "y", "v")]
+    expected = ok.getReal(outs)
+    assert s.getReal(outs) == expected
+    assert expected[0] != inputs["p_A_lin"]              # the chamber pressure moved: the step did something
+    for x in (s, ok):
+        x.terminate()
+        x.freeInstance()

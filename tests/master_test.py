@@ -30,14 +30,18 @@ def _exp(order, steps=None, h=1e-4, stop=3e-3):
 
 
 def test_gauss_seidel_order_is_visible(fmu_dir):
-    """controller before load: the load sees u_k in the same macro step; in Jacobi one step later."""
+    """controller before load: the load sees u_k in the same macro step; in Jacobi one step later.
+
+    P control of a pure damper (T_L = b u, y = T_L, r = 1, K_p = b = 1): u_k = 1 - T_L(t_k).  The
+    controller's first sample is already its output after initialisation (FMI: outputs hold their t0
+    values), so in both orders the load applies u_0 = 1 in the first step."""
     gs = Master(_pid_load_system(ts=1e-4), _exp([["controller"], ["load"]]), fmu_dir).run()
     jac = Master(_pid_load_system(ts=1e-4), _exp([["controller", "load"]]), fmu_dir).run()
     assert gs.ok and jac.ok
-    # GS: T_L(t1) = b*u_0 = 1*(kp*(r - y0)) = 1
-    assert gs["load.T_L"][1] == pytest.approx(1.0)
-    # Jacobi: the load used u before the first sample (0)
-    assert jac["load.T_L"][1] == pytest.approx(0.0)
+    # GS: T_L(t_{k+1}) = u_k = 1 - T_L(t_k): 0, 1, 0, 1, ...
+    assert gs["load.T_L"][:5] == pytest.approx([0.0, 1.0, 0.0, 1.0, 0.0])
+    # Jacobi: T_L(t_{k+1}) = u_{k-1} = 1 - T_L(t_{k-1}): 0, 1, 1, 0, 0, 1, ...
+    assert jac["load.T_L"][:6] == pytest.approx([0.0, 1.0, 1.0, 0.0, 0.0, 1.0])
 
 
 @pytest.mark.parametrize("controller_step", [1e-4, 1e-3])
@@ -47,10 +51,12 @@ def test_multi_rate_samples_at_its_instants_and_holds(fmu_dir, controller_step):
     assert r.ok
     u = r["controller.u"]
     t = r.time
-    # the held output changes only right after the 1 ms instants
+    # the first sample is the output from initialisation on; the held output changes only right
+    # after the 1 ms instants
+    assert u[0] == u[1] == pytest.approx(1.0)
     changes = t[1:][np.abs(np.diff(u)) > 0]
-    assert np.allclose(changes, [1e-4, 1.1e-3, 2.1e-3, 3.1e-3, 4.1e-3][:len(changes)])
-    assert len(changes) >= 4
+    assert np.allclose(changes, [1.1e-3, 2.1e-3, 3.1e-3, 4.1e-3][:len(changes)])
+    assert len(changes) >= 3
 
 
 def test_zoh_coupling_drops_the_jacobian_terms(fmu_dir):

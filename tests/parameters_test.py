@@ -18,8 +18,13 @@ def test_unit_mismatch_is_refused(tmp_path, monkeypatch):
         'spool_diameter        = { value = 14.0e-3, unit = "m"', 'spool_diameter        = { value = 14.0, unit = "mm"')
     (tmp_path / "cho2001.toml").write_text(text)
     monkeypatch.setattr(P, "PARAM_DIR", tmp_path)
-    with pytest.raises(P.ParameterError, match="spool_diameter is given in 'mm'"):
-        P.paper_values("cho2001", "pressure_valve", SPECS)
+    P.reload_parameter_files()       # the files are read once at import (an FMU's folder may vanish)
+    try:
+        with pytest.raises(P.ParameterError, match="spool_diameter is given in 'mm'"):
+            P.paper_values("cho2001", "pressure_valve", SPECS)
+    finally:
+        monkeypatch.undo()
+        P.reload_parameter_files()
 
 
 @pytest.mark.parametrize("name, value, text", [

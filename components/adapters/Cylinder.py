@@ -1,9 +1,9 @@
 """FMU adapter: double-acting cylinder (Cho 2001) -- physics in components.cylinder."""
 import numpy as np
 
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.cylinder import SPECS, DoubleActingCylinder
-from components.interfaces import FlowPort, TranslationalLoadPort
+from .base import HydroSlave as Fmi2Slave, Var
+from ..cylinder import SPECS, DoubleActingCylinder
+from ..interfaces import FlowPort, TranslationalLoadPort
 
 
 class Cylinder(Fmi2Slave):

@@ -1,7 +1,7 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.gear_motor import SPECS, GearMotor as Physics
-from components.interfaces import FlowPort, RotationalLoadPort
+from .base import HydroSlave as Fmi2Slave, Var
+from ..gear_motor import SPECS, GearMotor as Physics
+from ..interfaces import FlowPort, RotationalLoadPort
 
 
 class GearMotor(Fmi2Slave):

@@ -1,6 +1,6 @@
 """FMU adapter: sampled PID controller (Cho 2001 eqs. 3.6/3.7) -- physics in components.controllers."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.controllers import PID, PID_SPECS
+from .base import HydroSlave as Fmi2Slave, Var
+from ..controllers import PID, PID_SPECS
 
 
 class PIDController(Fmi2Slave):
@@ -19,8 +19,8 @@ class PIDController(Fmi2Slave):
 
     def build(self, params):
         self.physics = PID(params)
-        self.physics.clock.t0 = self.fmu_time
-        self.u, self.e = self.physics.u, 0.0
+        self.u = self.physics.initial_sample(self.fmu_time, {"r": self.r, "y": self.y})
+        self.e = self.physics.state[2]
 
     def advance(self, t, h):
         self.u = self.physics.advance(t, h, {"r": self.r, "y": self.y})

@@ -1,6 +1,6 @@
 """FMU adapter: proportional pressure control valve (Cho 2001) -- physics in components.pressure_valve."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.pressure_valve import SPECS, ProportionalPressureValve
+from .base import HydroSlave as Fmi2Slave, Var
+from ..pressure_valve import SPECS, ProportionalPressureValve
 
 
 class ProportionalValve(Fmi2Slave):

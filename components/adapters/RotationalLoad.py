@@ -1,6 +1,6 @@
 """FMU adapter: rotational load (Kim & Chang 1992 load torque) -- physics in components.loads."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.loads import ROTATIONAL_SPECS, RotationalLoad as Physics
+from .base import HydroSlave as Fmi2Slave, Var
+from ..loads import ROTATIONAL_SPECS, RotationalLoad as Physics
 
 
 class RotationalLoad(Fmi2Slave):

@@ -1,6 +1,6 @@
 """FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.servovalve import SPECS, Servovalve as Physics
+from .base import HydroSlave as Fmi2Slave, Var
+from ..servovalve import SPECS, Servovalve as Physics
 
 
 class Servovalve(Fmi2Slave):

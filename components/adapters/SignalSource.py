@@ -1,6 +1,6 @@
 """FMU adapter: a signal source (step, ramp, sine ...) -- physics in components.sources."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.sources import DEFAULTS, SPECS, from_parameters
+from .base import HydroSlave as Fmi2Slave, Var
+from ..sources import DEFAULTS, SPECS, from_parameters
 
 
 class SignalSource(Fmi2Slave):

@@ -1,6 +1,6 @@
 """FMU adapter: Kim & Chang (1992) digital state feedback -- physics in components.kim_controller."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.kim_controller import SPECS, StateFeedback, default_parameters
+from .base import HydroSlave as Fmi2Slave, Var
+from ..kim_controller import SPECS, StateFeedback, default_parameters
 
 
 class StateFeedbackController(Fmi2Slave):
@@ -28,7 +28,7 @@ class StateFeedbackController(Fmi2Slave):
 
     def build(self, params):
         self.physics = StateFeedback(params)
-        self.physics.clock.t0 = self.fmu_time
+        self.physics.initial_sample(self.fmu_time, {"r": self.r, "y": self.y, "T_L": self.T_L})
         self._publish()
 
     def _publish(self):

@@ -1,6 +1,6 @@
 """FMU adapter: translational load (Cho 2001 load spring) -- physics in components.loads."""
-from components.adapters.base import HydroSlave as Fmi2Slave, Var
-from components.loads import TRANSLATIONAL_SPECS, TranslationalLoad as Physics
+from .base import HydroSlave as Fmi2Slave, Var
+from ..loads import TRANSLATIONAL_SPECS, TranslationalLoad as Physics
 
 
 class TranslationalLoad(Fmi2Slave):

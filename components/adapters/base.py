@@ -25,8 +25,11 @@ import operator
 import os
 from typing import Any, NamedTuple
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Status
+try:  # inside an FMU: the copy of pythonfmu's runtime bundled with this build (see build_fmus.py)
+    from .._pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Status, Fmi2Variability, Real
+except ImportError:  # the source tree: the installed pythonfmu
+    from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+    from pythonfmu.enums import Fmi2Status
 
 from ..parameters import ParamSpec, ParameterError, ParameterSet, paper_values
 
@@ -46,8 +49,10 @@ class FMUInputError(ValueError):
     """A parameter or input the FMU refuses (already logged as an error for the host)."""
 
 
-#: file in the FMU's resources that says the fmi2Error guard layer is in front of pythonfmu
+#: file in the bundled package (resources/hydroservo_<hash>/) that says the fmi2Error guard layer is in
+#: front of pythonfmu; read once at import, since the extraction folder may be gone later
 GUARD_MARKER = "hydroservo_guard"
+GUARDED = os.path.exists(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), GUARD_MARKER))
 
 
 class HydroSlave(Fmi2Slave):
@@ -87,7 +92,7 @@ class HydroSlave(Fmi2Slave):
         self.physics = None
         # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
         # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
-        self.guarded = os.path.exists(os.path.join(self.resources or "", GUARD_MARKER))
+        self.guarded = GUARDED
 
     @classmethod
     def default_values(cls) -> dict[str, float]:
@@ -126,13 +131,15 @@ class HydroSlave(Fmi2Slave):
 
     def sampled_state(self) -> list:
         """Internal state of a sampled controller: its clock and its memory."""
-        c = self.physics.clock
-        return [c.t0, c.k, self.physics.u, list(self.physics.state)]
+        c, before = self.physics.clock, self.physics.before_first
+        return [c.t0, c.k, self.physics.u, list(self.physics.state),
+                None if before is None else [list(before[0]), before[1]]]
 
     def restore_sampled(self, state: list) -> None:
-        t0, k, u, st = state
+        t0, k, u, st, before = state
         c = self.physics.clock
         c.t0, c.k, self.physics.u, self.physics.state = t0, int(k), u, list(st)
+        self.physics.before_first = None if before is None else (list(before[0]), before[1])
 
     # --- helpers -------------------------------------------------------------
     def parameter_set(self) -> ParameterSet:

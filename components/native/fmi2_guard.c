@@ -19,10 +19,20 @@
  *     exit-time code would release it twice (heap corruption at exit, seen as an
  *     occasional abort of the host after a run);
  *   - makes libpython's symbols global when the host has not loaded Python itself
- *     (a C program, a Modelica or Simulink tool), if it can find libpython.
+ *     (a C program, a Modelica or Simulink tool), if it can find libpython;
+ *   - keeps freed instances in a small pool and hands them out again, reset, to the next
+ *     fmi2Instantiate with the same instance name, GUID, resource folder, type and
+ *     visibility: each pythonfmu instantiation leaks about 2.5 kB of Python objects in
+ *     pythonfmu 0.7's findClass (an MRO list, reprs and bytes objects it never releases,
+ *     a sys.path entry), so a host that instantiates and frees in a loop grew without bound.
+ *     fmi2Reset gives exactly the state of a fresh instance (pythonfmu re-creates the Python
+ *     object), so the host cannot tell the difference.  The library pins itself in memory
+ *     (RTLD_NODELETE) so that the pool survives a host that unloads it after every instance
+ *     (FMPy does); pythonfmu's library, which this layer loads, never unloads anyway.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,7 +42,7 @@
 
 enum { OK = 0, FAILED = 1, BROKEN = 2 };
 
-typedef struct {
+typedef struct Guard {
     fmi2Component inner;
     int failed;                      /* OK; FAILED: an error was reported, Python is intact; BROKEN: fmi2Fatal */
     int error_logged;                /* the FMU logged an error during the current call */
@@ -40,7 +50,22 @@ typedef struct {
     const fmi2CallbackFunctions *cb; /* the host's callbacks */
     fmi2CallbackFunctions inner_cb;  /* what pythonfmu gets: our logger, the host's memory functions */
     char name[256];
+    /* what a pooled instance is matched on */
+    char *guid, *resources;
+    fmi2Type type;
+    fmi2Boolean visible;
+    struct Guard *next;               /* in the pool */
 } Guard;
+
+/* at most this many freed instances are kept; HYDROSERVO_INSTANCE_POOL=N sets another limit, 0 none */
+#define POOL_MAX 64
+static int pool_limit(void) {
+    const char *env = getenv("HYDROSERVO_INSTANCE_POOL");
+    return env && *env ? atoi(env) : POOL_MAX;
+}
+static Guard *g_pool = NULL;
+static int g_pool_size = 0;
+static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void *g_lib = NULL;
 static void (*p_finalize)(void) = NULL;
@@ -88,6 +113,8 @@ static int load(void) {
     ensure_python();
     g_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!g_lib) return 0;
+    /* stay loaded when the host unloads us: the pool and pythonfmu's instances live on */
+    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
     LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
     LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
@@ -159,6 +186,51 @@ static fmi2Status map(Guard *g, fmi2Status s, const char *fn) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
+
+static char *copy(const char *s) {
+    size_t n = strlen(s ? s : "") + 1;
+    char *d = (char *)malloc(n);
+    if (d) memcpy(d, s ? s : "", n);
+    return d;
+}
+
+static void destroy(Guard *g) {
+    free(g->guid);
+    free(g->resources);
+    free(g);
+}
+
+/* hand the host's callbacks to a (new or pooled) record; pythonfmu keeps a pointer to inner_cb */
+static void attach(Guard *g, const fmi2CallbackFunctions *functions, fmi2Boolean loggingOn) {
+    g->cb = functions;
+    g->inner_cb = *functions;
+    g->inner_cb.logger = trampoline;
+    g->inner_cb.componentEnvironment = g;
+    g->host_logging = loggingOn;
+    g->failed = OK;
+    g->error_logged = 0;
+}
+
+/* a pooled instance with the same identity, reset to the state of a fresh one; NULL if none */
+static Guard *from_pool(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                        fmi2String fmuResourceLocation, fmi2Boolean visible) {
+    pthread_mutex_lock(&g_pool_lock);
+    Guard **link = &g_pool, *g = NULL;
+    for (; *link; link = &(*link)->next) {
+        Guard *c = *link;
+        if (c->type == fmuType && c->visible == visible && same(c->name, instanceName) && same(c->guid, fmuGUID) &&
+            same(c->resources, fmuResourceLocation)) {
+            *link = c->next;
+            g_pool_size--;
+            g = c;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&g_pool_lock);
+    return g;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
@@ -168,18 +240,30 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               "cannot load pythonfmu-export.so (is libpython available? see README)");
         return NULL;
     }
-    Guard *g = (Guard *)calloc(1, sizeof(Guard));
-    if (!g || !functions) { free(g); return NULL; }
-    g->cb = functions;
-    g->inner_cb = *functions;
-    g->inner_cb.logger = trampoline;
-    g->inner_cb.componentEnvironment = g;
+    if (!functions) return NULL;
+    Guard *g = from_pool(instanceName, fmuType, fmuGUID, fmuResourceLocation, visible);
+    if (g) {
+        attach(g, functions, loggingOn);
+        g->error_logged = 0;
+        if (p_fmi2Reset(g->inner) == fmi2OK && !g->error_logged) {
+            p_fmi2SetDebugLogging(g->inner, fmi2True, 0, NULL);
+            g->next = NULL;
+            return g;
+        }
+        destroy(g);   /* a reset that fails leaves pythonfmu's instance unusable: leak it, make a new one */
+    }
+    g = (Guard *)calloc(1, sizeof(Guard));
+    if (!g) return NULL;
+    attach(g, functions, loggingOn);
     strncpy(g->name, instanceName ? instanceName : "", sizeof(g->name) - 1);
-    g->host_logging = loggingOn;
+    g->guid = copy(fmuGUID);
+    g->resources = copy(fmuResourceLocation);
+    g->type = fmuType;
+    g->visible = visible;
     /* pythonfmu drops every message when logging is off, errors included: keep it on, filter above */
     g->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->inner_cb, visible,
                                  fmi2True);
-    if (g->inner == NULL) { free(g); return NULL; }
+    if (g->inner == NULL || !g->guid || !g->resources) { destroy(g); return NULL; }
     return g;
 }
 
@@ -187,8 +271,20 @@ void fmi2FreeInstance(fmi2Component c) {
     if (c == NULL) return;
     /* after a failure pythonfmu has already released the instance's Python objects and would
        release them again in its destructor: leave that instance alone (a small leak) */
-    if (G->failed != BROKEN) p_fmi2FreeInstance(G->inner);
-    free(c);
+    if (G->failed == BROKEN) { destroy(G); return; }
+    G->cb = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
+    pthread_mutex_lock(&g_pool_lock);
+    int pooled = g_pool_size < pool_limit() && strlen(G->name) < sizeof(G->name) - 1;
+    if (pooled) {
+        G->next = g_pool;
+        g_pool = G;
+        g_pool_size++;
+    }
+    pthread_mutex_unlock(&g_pool_lock);
+    if (!pooled) {
+        p_fmi2FreeInstance(G->inner);
+        destroy(G);
+    }
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
