@@ -72,15 +72,46 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     target = out / f"{name}.ssp"
+    # one FMU copy per component, its start values set to the scenario's: a master that applies no
+    # parameter bindings (or not the one parameter set they all belong to) still runs the scenario
+    sources = {c.name: f"resources/{c.name}/{c.fmu}.fmu" for c in structure.components}
     with tempfile.TemporaryDirectory() as tmp:
         ssd = Path(tmp) / "SystemStructure.ssd"
         e = resolved.experiment
-        write_ssd(structure, ssd, connectors, start_time=e.start_time, stop_time=e.stop_time)
+        write_ssd(structure, ssd, connectors, start_time=e.start_time, stop_time=e.stop_time, sources=sources)
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
             z.write(ssd, "SystemStructure.ssd")
-            for fmu in sorted({c.fmu for c in structure.components}):
-                z.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
+            for comp in structure.components:
+                z.writestr(sources[comp.name], fmu_with_start_values(fmu_dir / f"{comp.fmu}.fmu", comp.parameters))
     return target
+
+
+def fmu_with_start_values(fmu: Path, values: dict[str, float]) -> bytes:
+    """``fmu`` with ``values`` as the start values of its parameters: in modelDescription.xml (what a tool
+    shows and may set) and in ``resources/start_values.json`` (what the FMU itself starts from)."""
+    import io
+    import json
+    import re
+
+    from components.adapters.base import START_VALUES_FILE
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml" and values:
+                text = data.decode("utf-8")
+                for name, value in values.items():
+                    pattern = re.compile(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*<Real[^>]*?start=")'
+                                         rf'[^"]*(")', re.S)
+                    text, n = pattern.subn(lambda m: f"{m.group(1)}{float(value):.17g}{m.group(2)}", text, count=1)
+                    if n != 1:
+                        raise ScenarioError(f"{fmu.name} has no parameter {name!r} with a start value")
+                data = text.encode("utf-8")
+            zout.writestr(item, data)
+        if values:
+            zout.writestr(f"resources/{START_VALUES_FILE}", json.dumps({k: float(v) for k, v in values.items()}))
+    return buf.getvalue()
 
 
 def _read_ssd_from_ssp(ssp: Path) -> SystemStructure:
@@ -113,7 +144,7 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
             if idx is None:
                 raise ScenarioError(f"libcosim has no instance {inst!r}")
             comp = structure.component(inst)
-            md = read_model_description(str(Path(tmp) / "resources" / f"{comp.fmu}.fmu"))
+            md = read_model_description(str(Path(tmp) / "resources" / inst / f"{comp.fmu}.fmu"))
             vr = next(v.valueReference for v in md.modelVariables if v.name == var)
             obs.start_time_series(idx, vr, CosimVariableType.REAL)
             refs.append((ref, idx, vr))
@@ -134,17 +165,24 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
     return out
 
 
-def run_fmpy_ssp(ssp: Path, step_size: float, stop_time: float, outputs: list[str]) -> np.ndarray:
-    """Run an exported .ssp with ``fmpy.ssp.simulation.simulate_ssp``, the parameter bindings passed explicitly."""
+def run_fmpy_ssp(ssp: Path, step_size: float, stop_time: float, outputs: list[str],
+                 bindings: bool = True) -> np.ndarray:
+    """Run an exported .ssp with ``fmpy.ssp.simulation.simulate_ssp``.
+
+    FMPy ignores the SSD's parameter bindings: with ``bindings`` they are passed as a parameter set,
+    without, the FMUs run on the start values the export wrote into them (a master that applies none).
+    """
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
     structure = _read_ssd_from_ssp(ssp)
-    pset = ParameterSet()
-    pset.parameters = []
-    for comp in structure.components:
-        for name, value in comp.parameters.items():
-            pset.parameters.append(Parameter(name=f"{comp.name}.{name}", type="Real", value=value))
+    pset = None
+    if bindings:
+        pset = ParameterSet()
+        pset.parameters = []
+        for comp in structure.components:
+            for name, value in comp.parameters.items():
+                pset.parameters.append(Parameter(name=f"{comp.name}.{name}", type="Real", value=value))
     res = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step_size, parameter_set=pset)
     # FMPy records the outputs after each step at the step's start time: shift to the end of the step
     out = np.zeros(res.size, dtype=[("time", "f8")] + [(r, "f8") for r in outputs])

@@ -54,12 +54,19 @@ def read_ssd(path: Path | str) -> SystemStructure:
     return SystemStructure(root.get("name", path.stem), components, connections, desc)
 
 
+#: name of the one parameter set that every binding of an exported system belongs to
+PARAMETER_SET = "scenario"
+
+
 def write_ssd(structure: SystemStructure, path: Path | str, connectors: dict[str, dict[str, tuple[str, str]]],
-              start_time: float | None = None, stop_time: float | None = None) -> None:
+              start_time: float | None = None, stop_time: float | None = None,
+              sources: dict[str, str] | None = None) -> None:
     """Write ``structure`` as SystemStructure.ssd.
 
     ``connectors`` maps instance -> {variable: (kind, unit)} for the connectors
-    to declare (kind: input, output or parameter).
+    to declare (kind: input, output or parameter); ``sources`` maps instance -> FMU path
+    in the package (default ``resources/<FMU>.fmu``).  Every parameter binding belongs to
+    the parameter set :data:`PARAMETER_SET`.
     """
     root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=structure.name)
     system = ET.SubElement(root, _q("ssd", "System"), name=structure.name)
@@ -67,8 +74,9 @@ def write_ssd(structure: SystemStructure, path: Path | str, connectors: dict[str
         system.set("description", structure.description)
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for comp in structure.components:
+        source = (sources or {}).get(comp.name, f"resources/{comp.fmu}.fmu")
         el = ET.SubElement(elements, _q("ssd", "Component"), name=comp.name,
-                           type="application/x-fmu-sharedlibrary", source=f"resources/{comp.fmu}.fmu")
+                           type="application/x-fmu-sharedlibrary", source=source)
         conns = connectors.get(comp.name, {})
         if conns:
             ce = ET.SubElement(el, _q("ssd", "Connectors"))
@@ -80,7 +88,7 @@ def write_ssd(structure: SystemStructure, path: Path | str, connectors: dict[str
         if comp.parameters:
             pb = ET.SubElement(ET.SubElement(el, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
             pv = ET.SubElement(pb, _q("ssd", "ParameterValues"))
-            ps = ET.SubElement(pv, _q("ssv", "ParameterSet"), version="1.0", name=f"{comp.name}_parameters")
+            ps = ET.SubElement(pv, _q("ssv", "ParameterSet"), version="1.0", name=PARAMETER_SET)
             params = ET.SubElement(ps, _q("ssv", "Parameters"))
             for name, value in comp.parameters.items():
                 p = ET.SubElement(params, _q("ssv", "Parameter"), name=name)

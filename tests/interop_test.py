@@ -137,3 +137,28 @@ def test_container_fmu_runs_in_fmpy(fmu_dir, tmp_path, name, over):
     res = fmpy.simulate_fmu(str(fmu), stop_time=rs.experiment.stop_time, step_size=h, output_interval=h)
     errs = compare(r.signals, res, rs.experiment.headline)
     assert max(errs.values()) < 0.01, errs
+
+
+@pytest.mark.parametrize("name, over", [CASES[2], CASES[3]])
+def test_a_master_that_applies_no_bindings_still_runs_the_scenario(fmu_dir, exported, name, over):
+    """FMPy's SSP runner without a parameter set: the FMU copies inside the .ssp start from the scenario's
+    values (controller gains, ...), so the result is ours; every binding is in the one parameter set."""
+    from scenarios.ssp import PARAMETER_SET
+    rs, r = ours(name, over, fmu_dir)
+    theirs = run_fmpy_ssp(exported[name], rs.experiment.step_size, rs.experiment.stop_time, rs.experiment.headline,
+                          bindings=False)
+    errs = compare(r.signals, theirs, rs.experiment.headline)
+    assert max(errs.values()) < 0.01, errs
+    with zipfile.ZipFile(exported[name]) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+    names = set(__import__("re").findall(r'ParameterSet[^>]*name="([^"]+)"', ssd))
+    assert names == {PARAMETER_SET}
+
+
+def test_bindings_matter_so_the_no_binding_test_can_fail(fmu_dir, tmp_path):
+    """The plain FMU files without the exported start values give another closed loop (the check above
+    is not vacuous): the scenario's controller gains differ from the FMUs' bundled defaults."""
+    rs = resolve_scenario("force_p_control", dict(CASES[3][1]))
+    ctrl = rs.system.component("controller")
+    from components.controllers import pid_defaults
+    assert ctrl.parameters and any(ctrl.parameters[k] != pid_defaults()[k] for k in ctrl.parameters)

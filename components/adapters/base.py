@@ -55,6 +55,29 @@ GUARD_MARKER = "hydroservo_guard"
 GUARDED = os.path.exists(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), GUARD_MARKER))
 
 
+#: optional file in an FMU's resources folder with start values that replace the bundled defaults,
+#: ``{"parameter": value}``: ``scenarios.interop`` writes it into the FMU copies of an exported .ssp, so
+#: a master that applies no parameter bindings still runs the scenario's values
+START_VALUES_FILE = "start_values.json"
+_START_VALUES: dict[str, dict[str, float]] = {}
+
+
+def start_values(resources: str | None) -> dict[str, float]:
+    """The start-value overrides of the FMU extracted at ``resources`` (read once per folder: a
+    reset may come after the host deleted the folder)."""
+    if not resources:
+        return {}
+    if resources not in _START_VALUES:
+        path = os.path.join(resources, START_VALUES_FILE)
+        values: dict[str, float] = {}
+        if os.path.exists(path):
+            import json
+            with open(path) as fh:
+                values = {str(k): float(v) for k, v in json.load(fh).items()}
+        _START_VALUES[resources] = values
+    return _START_VALUES[resources]
+
+
 class HydroSlave(Fmi2Slave):
     """Common behaviour of the project's FMUs (not an FMU itself)."""
 
@@ -74,6 +97,7 @@ class HydroSlave(Fmi2Slave):
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
         defaults = self.default_values()
+        defaults.update({k: v for k, v in start_values(self.resources).items() if k in defaults})
         for spec in self.PARAMETERS:
             setattr(self, spec.name, defaults[spec.name])
             self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter,
