@@ -143,7 +143,7 @@ class DoubleActingCylinder:
         Exponential Rosenbrock-Euler sub-steps of at most ``max_internal_step``:
         exact while the chambers behave linearly, A-stable for the hydraulic mode.
         """
-        n, dt = substeps(h, self.h_max)
+        n, dt = substeps(h, self.h_max, "max_internal_step")
         z = np.empty(5)
         z[:4] = x
         z[4] = 0.0

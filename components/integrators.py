@@ -41,7 +41,24 @@ def rk4_step(rhs: Callable[[Sequence[float], float], Sequence[float]], x: Sequen
     return [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
 
 
-def substeps(h: float, h_max: float) -> tuple[int, float]:
-    """Number and size of equal sub-steps of at most ``h_max`` covering ``h``."""
-    n = max(1, int(math.ceil(h / h_max - 1e-9)))
+#: most internal sub-steps one communication step may take: the papers' runs need at most a few dozen
+#: (motor: about 4 per 0.1 ms step; cylinder: 1 to 50), so this bounds the wall time of one doStep (well
+#: under a second) when an absurd parameter or input makes the stiffness estimate explode
+MAX_SUBSTEPS = 20_000
+
+
+class SubstepLimitError(ArithmeticError):
+    """A communication step would need more than :data:`MAX_SUBSTEPS` internal sub-steps."""
+
+
+def substeps(h: float, h_max: float, what: str = "") -> tuple[int, float]:
+    """Number and size of equal sub-steps of at most ``h_max`` covering ``h``.
+
+    Raises :class:`SubstepLimitError` (naming ``what`` limits the sub-step) beyond :data:`MAX_SUBSTEPS`.
+    """
+    ratio = h / h_max if h_max > 0.0 else math.inf
+    if not ratio <= MAX_SUBSTEPS:
+        raise SubstepLimitError(f"a {h:.3g} s step needs sub-steps of {h_max:.3g} s ({what or 'stability limit'}): "
+                                f"more than {MAX_SUBSTEPS} per communication step")
+    n = max(1, int(math.ceil(ratio - 1e-9)))
     return n, h / n

@@ -41,7 +41,7 @@ def cmd_list(args) -> int:
 
 def cmd_run(args) -> int:
     overrides = _parse_sets(args.set)
-    out = Path(args.out)
+    out = _writable(args.out)
     result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet)
     if result.error:
         print(f"error: {result.error} (rows up to the failure in {out / (args.name + '.csv')})", file=sys.stderr)
@@ -53,7 +53,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_run_all(args) -> int:
-    out = Path(args.out)
+    out = _writable(args.out)
     failed = []
     for name in scenario_names():
         result = run_to_files(name, out, {}, Path(args.fmus), show_progress=not args.quiet)
@@ -68,10 +68,25 @@ def cmd_run_all(args) -> int:
 PAPERS = ("cho2001", "kim1992")
 
 
+def _writable(folder: str | Path) -> Path:
+    """The output folder, created and probed before any run: an unwritable ``--out`` is a one-line error
+    at once, not a traceback after the work is done."""
+    import tempfile
+
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".probe_"):
+            pass
+    except OSError as exc:
+        raise ScenarioError(f"--out {path} is not writable: {exc.strerror or exc}") from None
+    return path
+
+
 def cmd_reproduce(args) -> int:
     if args.paper not in PAPERS:
         raise ScenarioError(f"unknown paper {args.paper!r}; valid: {', '.join(PAPERS)}")
-    out = Path(args.out)
+    out = _writable(args.out)
     if args.paper == "kim1992":
         from .reproduce_kim import reproduce
     else:
@@ -106,9 +121,9 @@ def cmd_export(args) -> int:
     overrides = _parse_sets(args.set)
     if args.container:
         from .container import export_container
-        path = export_container(args.name, Path(args.out), overrides, Path(args.fmus))
+        path = export_container(args.name, _writable(args.out), overrides, Path(args.fmus))
     else:
-        path = export_ssp(args.name, Path(args.out), overrides, Path(args.fmus))
+        path = export_ssp(args.name, _writable(args.out), overrides, Path(args.fmus))
     print(f"wrote {path}")
     return 0
 
@@ -116,7 +131,7 @@ def cmd_export(args) -> int:
 def cmd_sweep(args) -> int:
     from .sweep import default_of, parse_grid, parse_samples, run_sweep, summarize
 
-    out = Path(args.out)
+    out = _writable(args.out)
     common = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=Path(args.fmus),
                   progress=not args.quiet)
     if args.study:
@@ -251,3 +266,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:   # e.g. piped into head
         return 0
+    except OSError as exc:    # an unwritable --out, a full disk, a missing file
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # never a traceback: one line, and what to report
+        print(f"error: internal error {type(exc).__name__}: {exc} (please report this with the command line)",
+              file=sys.stderr)
+        return 2

@@ -40,6 +40,11 @@ from .signals import make_signal
 JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "k_load", "b_load",
                              "dpA_dt", "dpB_dt"})
 COUPLINGS = ("interface_jacobian", "zoh")
+#: most communication steps one run may take (the papers' longest run, Kim & Chang's 2 s at 0.1 ms, takes
+#: 20,000; this is 100 s at 10 us, some 10 minutes of wall time): refused before anything is allocated
+MAX_STEPS = 10_000_000
+#: most rows one run may record (each row holds every recorded signal; 2e6 rows of 10 signals = 160 MB)
+MAX_ROWS = 2_000_000
 STATUS_LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
 _libc = ctypes.CDLL(None)
@@ -253,6 +258,17 @@ class Master:
             raise ScenarioError(f"step_size = {e.step_size} s must be > 0 s")
         if not e.stop_time > e.start_time:
             raise ScenarioError(f"stop_time = {e.stop_time} s must be after start_time = {e.start_time} s")
+        steps = (e.stop_time - e.start_time) / e.step_size
+        if steps > MAX_STEPS:
+            raise ScenarioError(f"(stop_time - start_time)/step_size = {steps:.3g} communication steps exceeds the limit "
+                                f"of {MAX_STEPS:,} steps per run; use a larger step_size or a shorter run")
+        interval = e.output_interval if e.output_interval else e.step_size
+        if not (isinstance(interval, (int, float)) and math.isfinite(interval) and interval > 0):
+            raise ScenarioError(f"output_interval = {e.output_interval!r} s must be > 0 s")
+        rows = steps / max(1.0, round(interval / e.step_size))
+        if rows > MAX_ROWS:
+            raise ScenarioError(f"the run would record {rows:.3g} rows, more than the limit of {MAX_ROWS:,}; "
+                                f"set a larger output_interval")
         for name, h in e.steps.items():
             if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
                 raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")

@@ -67,7 +67,7 @@ def _add_derived(resolved: ResolvedScenario, result: CosimResult) -> CosimResult
     ``itae.omega``: the continuous ITAE prototype (Kim & Chang eq. 37) for the reference step;
     ``ideal.omega``: the sampled design on its own model (:func:`components.kim_controller.ideal_response`).
     """
-    if resolved.scenario.reference != "kim" or "reference" not in resolved.values:
+    if resolved.scenario.reference != "kim" or "reference" not in resolved.values or result.signals.size < 2:
         return result
     from components.kim_controller import StateFeedback, ideal_response
 

@@ -23,6 +23,9 @@ from __future__ import annotations
 import math
 import operator
 import os
+import warnings
+
+import numpy as np
 from typing import Any, NamedTuple
 
 try:  # inside an FMU: the copy of pythonfmu's runtime bundled with this build (see build_fmus.py)
@@ -196,12 +199,22 @@ class HydroSlave(Fmi2Slave):
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
         self.fmu_time = float(start_time)
 
+    def _numerical_failure(self, exc: Exception) -> None:
+        """An overflow, a runaway sub-step count or a singular matrix: an error the host is told about
+        (with the values that caused it), never a warning on stderr or a hang."""
+        self.fail(f"{self.instance_name}: numerical failure at t = {self.fmu_time:.9g} s: "
+                  f"{type(exc).__name__}: {exc}")
+
     def exit_initialization_mode(self):
         try:
             try:
-                self.build(self.parameter_set())
+                with np.errstate(all="raise"), warnings.catch_warnings():
+                    warnings.simplefilter("error")
+                    self.build(self.parameter_set())
             except ParameterError as exc:
                 self.fail(f"{self.instance_name}: {exc}")
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
+                self._numerical_failure(exc)
             self._check_finite(self.INPUTS, "input")
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
@@ -214,7 +227,11 @@ class HydroSlave(Fmi2Slave):
                 self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
             self.fmu_time = current_time
             self._check_finite(self.INPUTS, "input")
-            self.advance(current_time, step_size)
+            try:
+                with np.errstate(all="raise"):
+                    self.advance(current_time, step_size)
+            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+                self._numerical_failure(exc)
             self.fmu_time = current_time + step_size
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
