@@ -162,3 +162,51 @@ def test_bindings_matter_so_the_no_binding_test_can_fail(fmu_dir, tmp_path):
     ctrl = rs.system.component("controller")
     from components.controllers import pid_defaults
     assert ctrl.parameters and any(ctrl.parameters[k] != pid_defaults()[k] for k in ctrl.parameters)
+
+
+@pytest.mark.parametrize("name, over", [("velocity_step", dict(stop_time=0.3)),
+                                        ("force_p_control", dict(stop_time=0.06, Kp=2.7e-3))])
+def test_libcosim_reproduces_a_step_at_t0(fmu_dir, tmp_path, name, over):
+    """The reference steps at t = 0 as the scenarios define it: libcosim passes the outputs the FMUs hold
+    after initialisation (SignalSource y(0), the controller's first sample) to the connected inputs, so it
+    reproduces our run; held controller outputs are left out (libcosim records them as 0 at t = 0)."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    rs, r = ours(name, over, fmu_dir)
+    ssp = export_ssp(name, tmp_path, over, fmu_dir)
+    columns = [c for c in rs.experiment.headline if not c.startswith("controller.")]
+    theirs = run_libcosim(ssp, rs.experiment.step_size, rs.experiment.stop_time, columns)
+    errs = compare(r.signals, theirs, columns)
+    assert max(errs.values()) < 0.01, errs
+
+
+@pytest.mark.parametrize("name, inputs, output, expected", [
+    ("SignalSource", {}, "y", 2.5),
+    ("PIDController", {"r": 1.0, "y": 0.2}, "u", None),
+])
+def test_outputs_hold_their_start_values_after_initialisation(fmu_dir, name, inputs, output, expected):
+    """FMI 2.0: after exitInitializationMode the outputs hold their t0 values: a step source at t = 0 gives
+    its final value, a controller its first sample computed from the inputs set during initialisation."""
+    import fmpy
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from components.controllers import pid_defaults
+    path = str(fmu_dir / f"{name}.fmu")
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=name, instanceName="init")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    if name == "SignalSource":
+        s.setReal([vr["kind"], vr["initial"], vr["final"], vr["time"]], [1.0, -1.0, 2.5, 0.0])
+    for k, v in inputs.items():
+        s.setReal([vr[k]], [v])
+    s.exitInitializationMode()
+    if expected is None:   # P + I + D of the first sample: K_p e_0 + offset (no integral yet, D_0 = 0)
+        p = pid_defaults()
+        expected = min(max(p.kp * 0.8 + p.u_offset, p.u_min), p.u_max)
+        assert expected != 0.0
+    assert s.getReal([vr[output]])[0] == pytest.approx(expected, rel=1e-12)
+    s.terminate()
+    s.freeInstance()
