@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from .hydraulics import signed_power
-from .integrators import substeps
+from .integrators import SubstepLimitError, substeps
 from .interfaces import FlowPort, RotationalLoadPort
 from .parameters import ParamSpec, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
@@ -141,8 +141,11 @@ class GearMotor:
         """Advance by ``h``: RK4 sub-steps, no larger than ``max_internal_step`` and stable."""
         lam = self.stiffness_estimate(x, q, load)
         h_lim = min(self.h_max, RK4_STEP_LIMIT / lam) if lam > 0.0 else self.h_max
-        n, dt = substeps(h, h_lim, f"stiffness {lam:.3g} 1/s at omega = {x[0]:.4g} rad/s, P_L = {x[1]:.4g} Pa, "
-                                   f"valve slope dQ_L/dP_L = {q.dq_dp:.3g} m3/(s.Pa)")
+        try:
+            n, dt = substeps(h, h_lim)
+        except SubstepLimitError as exc:
+            raise SubstepLimitError(f"{exc} (stiffness {lam:.3g} 1/s at omega = {x[0]:.4g} rad/s, P_L = {x[1]:.4g} "
+                                    f"Pa, valve slope dQ_L/dP_L = {q.dq_dp:.3g} m3/(s.Pa))") from None
         f = self.derivative_function(q, load)
         w, p, th = x
         half = 0.5 * dt

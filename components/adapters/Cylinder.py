@@ -8,6 +8,7 @@ from ..interfaces import FlowPort, TranslationalLoadPort
 
 class Cylinder(Fmi2Slave):
     description = "Double-acting cylinder: two compressible chambers, piston with friction and end stops (Cho 2001)"
+    NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = DoubleActingCylinder
     DEFAULTS = ("cho2001", "cylinder")

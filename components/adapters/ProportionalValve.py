@@ -5,6 +5,7 @@ from ..pressure_valve import SPECS, ProportionalPressureValve
 
 class ProportionalValve(Fmi2Slave):
     description = "Proportional pressure control valve with reaction pin and four underlapped throttles (Cho 2001)"
+    NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = ProportionalPressureValve
     DEFAULTS = ("cho2001", "pressure_valve")

@@ -6,6 +6,7 @@ from ..kim_controller import SPECS, StateFeedback, default_parameters
 class StateFeedbackController(Fmi2Slave):
     description = ("Digital state feedback with one-step-ahead estimator on the Brunovsky model; "
                    "mode 0 feedback linearisation, 1 Taylor, 2 Taylor + integrator (Kim & Chang 1992)")
+    NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = StateFeedback
     DEFAULTS = ("kim1992", "state_feedback")

@@ -96,6 +96,10 @@ class HydroSlave(Fmi2Slave):
     OUTPUTS: tuple[Var, ...] = ()
     #: the physics class (or factory) built from the validated parameters
     PHYSICS: Any = None
+    #: the physics computes with numpy arrays: its steps run under ``np.errstate(all="raise")`` so that an
+    #: overflow is an error the host is told about, not a warning on stderr (plain-float physics raises
+    #: OverflowError itself or yields inf, which the finite-output check catches; the context costs 1.4 us)
+    NUMPY_PHYSICS = False
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
@@ -228,7 +232,10 @@ class HydroSlave(Fmi2Slave):
             self.fmu_time = current_time
             self._check_finite(self.INPUTS, "input")
             try:
-                with np.errstate(all="raise"):
+                if self.NUMPY_PHYSICS:
+                    with np.errstate(all="raise"):
+                        self.advance(current_time, step_size)
+                else:
                     self.advance(current_time, step_size)
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 self._numerical_failure(exc)
