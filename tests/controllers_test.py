@@ -6,18 +6,25 @@ from components.parameters import ParameterError
 
 @pytest.mark.parametrize("h", [1e-4, 1e-3, 5e-3, 3e-3, 7e-3])
 def test_sample_instants_do_not_depend_on_the_communication_step(h):
+    """A P controller fed r = t (the start of each communication step) holds u = r at its last sample, so
+    its outputs show when it sampled: one sample per instant k*T_s in [0, 0.1), each taking the input of
+    the communication step that contains it, h*floor(k*T_s/h), whatever h is."""
+    import math
     ts = 5e-3
-    clock = SampleClock(ts)
-    taken = []
-    t, n = 0.0, 0
-    while t < 0.1 - 1e-12:
-        k = clock.due(t, h)
-        taken += [round(clock.next_instant() - ts * (k - i), 12) for i in range(k)]
-        n += 1
+    pid = PID(pid_defaults(sample_time=ts, kp=1.0, ki=0.0, kd=0.0, u_offset=0.0, u_min=-1e9, u_max=1e9))
+    seen = []
+    n = 0
+    while n * h < 0.1 - 1e-12:
         t = n * h
-    expected = [round(k * ts, 12) for k in range(len(taken))]
-    assert taken == expected
-    assert len(taken) in (20, 21)
+        before = len(seen)
+        for _ in range(pid.clock.due(t, h)):
+            seen.append(pid.sample({"r": t, "y": 0.0}))
+        assert len(seen) - before <= math.ceil(h / ts) + 1
+        n += 1
+    covered = n * h                                              # the steps cover [0, n h)
+    instants = [k * ts for k in range(100) if k * ts < covered - 1e-12]
+    expected = [h * math.floor(tk / h + 1e-9) for tk in instants]
+    assert seen == pytest.approx(expected, abs=1e-12)
 
 
 def test_sample_clock_rejects_bad_period():

@@ -46,9 +46,19 @@ def test_model2_follows_itae_at_150_rad_s(fmu_dir):
 
 
 def test_model2_rejects_the_load_without_integrator(fmu_dir):
+    """The 10 N.m load applied at 0.5 s really hits the speed (a dip of several rad/s: with no load this
+    fails), and Model #2 brings it back within 2 % of R in less than 0.35 s without an integrator
+    (Kim & Chang Fig. 14), then holds it there to 0.1 %."""
+    import numpy as np
     r = _run(fmu_dir, controller="feedback_linearization", reference=20.0, load_torque=10.0, load_on=0.5,
              load_off=5.0)
-    assert abs(r["motor.omega"][-1] - 20.0) < 0.02
+    t, w = r.time, r["motor.omega"]
+    after = t >= 0.5
+    assert 20.0 - w[after].min() > 5.0                            # the load acts
+    outside = after & (np.abs(w - 20.0) > 0.02 * 20.0)
+    recovered = t[outside].max() - 0.5
+    assert 0.0 < recovered < 0.35
+    assert abs(w[-1] - 20.0) < 0.02
 
 
 def test_the_integrator_removes_the_steady_state_error(fmu_dir):
