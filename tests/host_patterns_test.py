@@ -61,11 +61,16 @@ print(json.dumps(report))
 """
 
 
-def test_simulate_fmu_again_and_again_in_one_process(fmu_dir):
-    report = json.loads(run_python(SIMULATE_LOOP, str(fmu_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START)))
+def assert_every_fmu(script: str, fmu_dir, **expected: bool) -> None:
+    """Run ``script`` on all nine FMUs in a fresh process; each FMU's report must be ``expected``."""
+    report = json.loads(run_python(script, str(fmu_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START)))
     assert set(report) == set(FMU_NAMES)
     for name, r in report.items():
-        assert r == dict(same=True, moved=True, same_in_turn=True), (name, r)
+        assert r == expected, (name, r)
+
+
+def test_simulate_fmu_again_and_again_in_one_process(fmu_dir):
+    assert_every_fmu(SIMULATE_LOOP, fmu_dir, same=True, moved=True, same_in_turn=True)
 
 
 TWO_BUILDS = """
@@ -196,7 +201,4 @@ print(json.dumps(report))
 
 
 def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir):
-    report = json.loads(run_python(RESET, str(fmu_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START)))
-    assert set(report) == set(FMU_NAMES)
-    for name, r in report.items():
-        assert r == dict(reset_equals_fresh=True, first_equals_fresh=True, moved=True), (name, r)
+    assert_every_fmu(RESET, fmu_dir, reset_equals_fresh=True, first_equals_fresh=True, moved=True)
