@@ -54,9 +54,21 @@ def test_friction_slopes(motor):
 
 
 def test_large_steps_stay_stable(motor):
-    """Sub-steps follow the local stiffness, so a 5 ms step near P_s does not blow up."""
-    x = [100.0, 6.5e6, 0.0]
-    q = FlowPort(2e-4, -2e-9, 6.5e6)
+    """Sub-steps follow the local stiffness, so 5 ms steps near P_s follow the transient: every 5 ms state
+    within 0.5 % of the range of a Radau solution of the same equations (the valve port held)."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+    x0 = [100.0, 6.5e6, 0.0]
+    q, load = FlowPort(2e-4, -2e-9, 6.5e6), RotationalLoadPort(10.0)
+    t = np.arange(101) * 5e-3
+    ref = solve_ivp(lambda tau, y: motor.rhs(y, tau, q, load), (0.0, t[-1]), x0, method="Radau", t_eval=t,
+                    rtol=1e-10, atol=[1e-8, 1e-2, 1e-10]).y
+    x, got = x0, [x0]
     for _ in range(100):
-        x = motor.step(x, 5e-3, q, RotationalLoadPort(10.0))
-    assert all(math.isfinite(v) for v in x)
+        x = motor.step(x, 5e-3, q, load)
+        got.append(x)
+    got = np.array(got).T
+    assert np.all(np.isfinite(got))
+    for i in (0, 1):                                # omega, P_L
+        rng = np.ptp(ref[i])
+        assert rng > 0 and np.max(np.abs(got[i] - ref[i])) < 5e-3 * rng, i

@@ -53,11 +53,15 @@ def test_closed_forms_agree_with_pole_placement():
 
 
 def test_unit_dc_gain_and_eq_49():
+    """Step the sampled Brunovsky loop z+ = Phi z + Gamma (N r - K z) from rest: z1 settles at r (unit DC
+    gain, by simulation); at rest z2 = z3 = v = 0, so N r = k1 z1, i.e. eq. (49) is N = k1."""
     c = StateFeedback(default_parameters())
     phi, gamma, hv = triple_integrator(c.params.sample_time)
-    m = np.eye(3) - phi + np.outer(gamma, c.K)
-    assert float(hv @ np.linalg.solve(m, gamma)) * c.N == pytest.approx(1.0)
-    assert c.N == pytest.approx(c.K[0])             # eq. (49): N = k1
+    z, r = np.zeros(3), 50.0
+    for _ in range(2000):                           # 10 s at 5 ms, the ITAE poles at 50 rad/s settle in 0.2 s
+        z = phi @ z + gamma * (c.N * r - float(np.dot(c.K, z)))
+    assert float(hv @ z) == pytest.approx(r, rel=1e-9)
+    assert c.N == pytest.approx(c.K[0])
 
 
 @pytest.mark.parametrize("x", [(20.0, 5e5, 0.01), (150.0, 3.8e6, 0.11), (5.0, 2e4, 0.002), (60.0, 6.2e6, 0.05)])
