@@ -129,13 +129,17 @@ class _Base:
         rec = {r: np.full(grid.size, np.nan) for r in self.exp.outputs}
         nfev = 0
         # held signals are recorded as the co-simulation does: at a sample instant the row shows the
-        # value held *before* it (left limit), the new sample shows from the next row on
+        # value held *before* it (left limit), the new sample shows from the next row on; at the start
+        # the first sample is the output already (FMI: outputs hold their t0 values after initialisation)
+        first = pts[0] if pts[0] in samples else None
+        if first is not None:
+            self.sample_controller(first, x)
         vals = self.values(grid[0], x, self.u_held if self.controller is not None else self.command(grid[0]))
         for r in rec:
             rec[r][0] = vals[r]
         gi = 1
         for a, b in zip(pts[:-1], pts[1:]):
-            if a in samples:
+            if a in samples and a != first:
                 self.sample_controller(a, x)
             u_seg = self.u_held
             mask = (grid > a + 1e-12) & (grid <= b + 1e-12)
