@@ -75,3 +75,23 @@ def test_spool_step_converges_to_static_position(valve):
         x = valve.spool_step(x, 5.0, 3.9e6, 3.1e6, 5e-3)
     assert x[0] == pytest.approx(valve.spool_equilibrium(5.0, 3.9e6, 3.1e6), rel=1e-9)
     assert np.isfinite(x).all()
+
+
+@pytest.mark.parametrize("h", [1e-5, 1e-4, 1e-3])
+def test_spool_step_with_pressure_rates_equals_an_ode_with_ramped_pressures(h):
+    """The spool integrated with the chamber pressures extrapolated by their rates, p + dp/dt tau (the
+    cylinder's second-order coupling), against Radau of eq. (2.12) with those ramps: exact for a linear
+    spool, so to 1e-7 of the motion; without the rates the same step misses by far more."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+    v = ProportionalPressureValve(default_parameters())
+    x0, vi, pa, pb, dpa, dpb = (1e-5, 2e-3), 4.0, 3.8e6, 3.2e6, 2.0e8, -1.5e8
+
+    def rhs(t, x):
+        return v.spool_rhs(x, vi, pa + dpa * t, pb + dpb * t)
+    ref = solve_ivp(rhs, (0.0, h), x0, method="Radau", rtol=1e-12, atol=[1e-15, 1e-12]).y[:, -1]
+    got = np.array(v.spool_step(x0, vi, pa, pb, h, dpa, dpb))
+    held = np.array(v.spool_step(x0, vi, pa, pb, h))
+    scale = abs(ref[0] - x0[0])
+    assert scale > 0 and abs(got[0] - ref[0]) < 1e-7 * scale + 1e-16
+    assert abs(held[0] - ref[0]) > 1e3 * abs(got[0] - ref[0])
