@@ -120,7 +120,7 @@ class _Instance:
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
         self.instantiated = False
         self.failed = False
-        self.key = (file.path, file.mtime, name)
+        self.key = InstancePool.key(file, name)
         self.k = 1          # steps every k-th plant step
         self.inputs: list[tuple[str, int | Callable[[float], float]]] = []
         self.outputs: list[str] = []
@@ -174,8 +174,13 @@ class InstancePool:
         self.enabled = True
         self._free: dict[tuple, list[_Instance]] = {}
 
+    @staticmethod
+    def key(file: _FMUFile, name: str) -> tuple:
+        """What a kept instance is matched on: the FMU file (path, modification time) and instance name."""
+        return (file.path, file.mtime, name)
+
     def take(self, name: str, file: _FMUFile) -> _Instance:
-        free = self._free.get((file.path, file.mtime, name)) if self.enabled else None
+        free = self._free.get(self.key(file, name)) if self.enabled else None
         if not free:
             return _Instance(name, file)
         inst = free.pop()
@@ -244,7 +249,9 @@ class Master:
         try:
             self._plan()
         except ScenarioError:
-            self._finish()
+            for inst in self.instances.values():   # kept ones are terminated already: give them back
+                if inst.instantiated:
+                    POOL.give_back(inst)
             raise
 
     # --- set-up -------------------------------------------------------------------

@@ -20,6 +20,8 @@ from components.interfaces import FlowPort, TranslationalLoadPort
 from components.pressure_valve import ProportionalPressureValve, default_parameters as valve_defaults
 from components.servovalve import Servovalve, default_parameters as sv_defaults
 
+from .fmu_inputs import INPUTS
+
 
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_validates_with_units_and_structure(fmu_dir, name):
@@ -119,17 +121,7 @@ def test_simulate_fmu_servovalve(fmu_dir):
     assert res["Q_L"][-1] == pytest.approx(sv.flow(res["x_v"][-1], 1e6)[0], rel=1e-12)
 
 
-@pytest.mark.parametrize("name, inputs", [
-    ("ProportionalValve", {"v_i": 3.0, "p_A": 3.9e6, "p_B": 3.1e6}),
-    ("Cylinder", {"Q_A": 1e-5, "Q_B": -1e-5, "dQA_dpA": -1e-10, "dQB_dpB": -1e-10, "p_A_lin": 3.5e6,
-                  "p_B_lin": 3.5e6, "k_load": 6.45e6}),
-    ("Servovalve", {"u": 2.0, "p_L": 1e6}),
-    ("GearMotor", {"Q_L": 1e-4}),
-    ("PIDController", {"r": 1.0, "y": 0.2}),
-    ("StateFeedbackController", {"r": 50.0, "y": 3.0}),
-    ("RotationalLoad", {"omega": 10.0}),
-    ("TranslationalLoad", {"y": 1e-4}),
-])
+@pytest.mark.parametrize("name, inputs", [(n, i) for n, i in INPUTS.items() if i])
 def test_state_save_restore_is_bit_identical(fmu_dir, name, inputs):
     s, vr = _slave(fmu_dir, name)
     _init(s, vr, inputs=inputs)

@@ -20,13 +20,14 @@ or in ``build_fmus.py``:
 """
 from __future__ import annotations
 
+import json
 import math
 import operator
 import os
 import warnings
+from typing import Any, NamedTuple
 
 import numpy as np
-from typing import Any, NamedTuple
 
 try:  # inside an FMU: the copy of pythonfmu's runtime bundled with this build (see build_fmus.py)
     from .._pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Status, Fmi2Variability, Real
@@ -74,7 +75,6 @@ def start_values(resources: str | None) -> dict[str, float]:
         path = os.path.join(resources, START_VALUES_FILE)
         values: dict[str, float] = {}
         if os.path.exists(path):
-            import json
             with open(path) as fh:
                 values = {str(k): float(v) for k, v in json.load(fh).items()}
         _START_VALUES[resources] = values

@@ -244,7 +244,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Guard *g = from_pool(instanceName, fmuType, fmuGUID, fmuResourceLocation, visible);
     if (g) {
         attach(g, functions, loggingOn);
-        g->error_logged = 0;
         if (p_fmi2Reset(g->inner) == fmi2OK && !g->error_logged) {
             p_fmi2SetDebugLogging(g->inner, fmi2True, 0, NULL);
             g->next = NULL;
