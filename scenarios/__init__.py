@@ -5,7 +5,7 @@
 * :mod:`scenarios.catalogue` -- experiment files and ``--set`` overrides;
 * :mod:`scenarios.ssp` -- SystemStructure.ssd reading/writing;
 * :mod:`scenarios.reference` -- monolithic ``solve_ivp`` references;
-* :mod:`scenarios.bench` -- co-simulation cost against a monolithic RK4 baseline.
+* :mod:`scenarios.tools.bench` -- co-simulation cost against a monolithic RK4 baseline.
 """
 from .model import ScenarioError
 from .run import run

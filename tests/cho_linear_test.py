@@ -9,7 +9,7 @@ import pytest
 
 from components.cho_linear import (breakaway_gain, g_fu, g_yu, load_poles, pid_coefficient_map, state_space,
                                    step_response, step_timing)
-from scenarios.reproduce_cho import linear_model
+from scenarios.papers.reproduce_cho import linear_model
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import warnings
 
 import pytest
 
-from scenarios import cli
+from scenarios.tools import cli
 from scenarios.catalogue import load_scenario, scenario_names, settable
 
 VALUES = ["0", "-1", "1e30", "-1e30", "nan", "inf", "-inf", "x" * 300, "1e-300", "-0"]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from scenarios.catalogue import resolve_scenario
-from scenarios.interop import compare, export_ssp, run_fmpy_ssp, run_libcosim
+from scenarios.tools.interop import compare, export_ssp, run_fmpy_ssp, run_libcosim
 from scenarios.run import simulate
 from scenarios.ssp import validate
 
@@ -128,7 +128,7 @@ def test_container_fmu_runs_in_fmpy(fmu_dir, tmp_path, name, over):
     import fmpy
     from fmpy.validation import validate_fmu
 
-    from scenarios.container import export_container
+    from scenarios.tools.container import export_container
 
     fmu = export_container(name, tmp_path, over, fmu_dir)
     assert validate_fmu(str(fmu)) == []

@@ -5,9 +5,9 @@ import pytest
 
 from components.cylinder import default_parameters as cylinder_defaults
 from components.pressure_valve import default_parameters as valve_defaults
-from scenarios.calibrate_cho import UNKNOWNS, calibrate, linear_metrics
+from scenarios.papers.calibrate_cho import UNKNOWNS, calibrate, linear_metrics
 from scenarios.catalogue import resolve_scenario
-from scenarios.reproduce_cho import compare_bode, linear_model, simulated_frequency_response
+from scenarios.papers.reproduce_cho import compare_bode, linear_model, simulated_frequency_response
 from scenarios.run import simulate
 from components.cho_linear import step_timing
 
@@ -51,7 +51,7 @@ def test_linear_model_matches_cosimulation_frequency_response(fmu_dir):
 def test_reproduce_cho2001(fmu_dir, tmp_path):
     import json
 
-    from scenarios.reproduce_cho import reproduce
+    from scenarios.papers.reproduce_cho import reproduce
 
     reproduce(tmp_path, fmu_dir, show_progress=False)
     m = json.loads((tmp_path / "metrics.json").read_text())

@@ -77,7 +77,7 @@ def test_model1_error_grows_with_speed(fmu_dir):
 
 @pytest.mark.slow
 def test_reproduce_kim1992(fmu_dir, tmp_path):
-    from scenarios.reproduce_kim import conclusions, reproduce
+    from scenarios.papers.reproduce_kim import conclusions, reproduce
 
     metrics = reproduce(tmp_path, fmu_dir, show_progress=False)
     c = conclusions(metrics)

@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("dask.distributed", reason="dask[distributed] is not installed")
 
-from scenarios.sweep import parse_grid, parse_samples, run_id, run_sweep  # noqa: E402
+from scenarios.tools.sweep import parse_grid, parse_samples, run_id, run_sweep  # noqa: E402
 
 
 @pytest.fixture(scope="module")

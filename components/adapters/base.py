@@ -60,7 +60,7 @@ GUARDED = os.path.exists(os.path.join(os.path.dirname(os.path.dirname(os.path.ab
 
 
 #: optional file in an FMU's resources folder with start values that replace the bundled defaults,
-#: ``{"parameter": value}``: ``scenarios.interop`` writes it into the FMU copies of an exported .ssp, so
+#: ``{"parameter": value}``: ``scenarios.tools.interop`` writes it into the FMU copies of an exported .ssp, so
 #: a master that applies no parameter bindings still runs the scenario's values
 START_VALUES_FILE = "start_values.json"
 _START_VALUES: dict[str, dict[str, float]] = {}

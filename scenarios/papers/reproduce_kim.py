@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .catalogue import resolve_scenario
-from .run import Progress, simulate, write_csv
+from ..catalogue import resolve_scenario
+from ..run import Progress, simulate, write_csv
 
 CONTROLLERS = {"taylor": "Model #1 (Taylor)", "taylor_integral": "Model #1 + integrator",
                "feedback_linearization": "Model #2 (feedback linearisation)"}

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .sweep import parse_grid, run_sweep, summarize
+from ..tools.sweep import parse_grid, run_sweep, summarize
 
 #: the root locus is a continuous, unsaturated analysis: sample at the plant step and open the amplifier limit
 CHO_KP = dict(scenario="force_p_control",
@@ -113,8 +113,8 @@ def _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d):
 
 
 def kim_points(runs_per_controller: int, seed: int = 7) -> list[dict]:
-    from .reference import component_parameters
-    from .catalogue import resolve_scenario
+    from ..reference import component_parameters
+    from ..catalogue import resolve_scenario
 
     base = resolve_scenario("velocity_step", {})
     nominal = {}

@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .model import ScenarioError
+from ..model import ScenarioError
 
 SWEEP_VERSION = 1
 
@@ -61,7 +61,7 @@ def scenario_metrics(name: str, resolved, result) -> dict[str, float]:
             tail = sig["time"] >= sig["time"][-1] - 0.05
             m["settled"] = float(np.ptp(y[tail]) < 0.01 * abs(r))
     if name == "velocity_step" and resolved.values.get("load_torque"):
-        from .reproduce_kim import Run, step_metrics
+        from ..papers.reproduce_kim import Run, step_metrics
         v = resolved.values
         run = Run("sweep", "", "", v["reference"], v["load_torque"], v["load_on"], v["load_off"])
         km = step_metrics(sig["time"], sig["motor.omega"], sig["itae.omega"], run, sig["ideal.omega"])
@@ -79,8 +79,8 @@ def run_id(name: str, settings: dict[str, Any]) -> str:
 
 def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None) -> dict:
     """Run one point of a sweep and write its files (called on a Dask worker). Raises on failure."""
-    from .catalogue import resolve_scenario
-    from .run import simulate, write_csv
+    from ..catalogue import resolve_scenario
+    from ..run import simulate, write_csv
 
     rid = run_id(name, settings)
     runs = Path(out) / "runs"
@@ -162,9 +162,9 @@ def parse_samples(items: list[str], runs: int, defaults: Callable[[str], float],
 
 def default_of(name: str, key: str) -> float:
     """The default value of a sweep key (named parameter or instance.parameter) of a scenario."""
-    from .catalogue import load_scenario
-    from .reference import component_parameters
-    from .catalogue import resolve_scenario
+    from ..catalogue import load_scenario
+    from ..reference import component_parameters
+    from ..catalogue import resolve_scenario
 
     sc = load_scenario(name)
     if key in sc.parameters:
@@ -236,8 +236,8 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     """Run every point not yet finished in ``out``; write files as runs complete."""
     from dask.distributed import as_completed
 
-    from .catalogue import resolve_scenario
-    from .run import DEFAULT_FMU_DIR, Progress
+    from ..catalogue import resolve_scenario
+    from ..run import DEFAULT_FMU_DIR, Progress
 
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)

@@ -21,9 +21,9 @@ from components.cho_linear import (ChoLinearParameters, bandwidth_hz, breakaway_
                                    pid_coefficient_map, step_response, step_timing)
 
 from .calibrate_cho import TARGETS
-from .catalogue import resolve_scenario
-from .reference import component_parameters
-from .run import Progress, simulate, write_csv
+from ..catalogue import resolve_scenario
+from ..reference import component_parameters
+from ..run import Progress, simulate, write_csv
 
 PAPER = {"force_step_rise_ms": 100.0, "force_step_delay_ms": 39.0, "position_step_rise_ms": 100.0,
          "position_step_delay_ms": 29.0, "breakaway_Kp": 2.7e-3, "experiment_rise_ms": 84.0,
@@ -326,7 +326,7 @@ def report(m: dict) -> str:
     bw = m["p_control_max_bandwidth_hz"]
     lines = ["# Cho (2001) reproduced with the HydroServo FMUs", "",
              "Parameters: `components/params/cho2001.toml` (the unknowns calibrated to the thesis's simulated numbers, "
-             "`scenarios/calibrate_cho.py`). Rise = 10-90 %, delay = 0-50 % of the final value. Open-loop runs are "
+             "`scenarios/papers/calibrate_cho.py`). Rise = 10-90 %, delay = 0-50 % of the final value. Open-loop runs are "
              "5 V steps; numbers below are from the FMU co-simulation (plant step 0.1 ms) unless marked linear.", "",
              "## Numbers the thesis states", "", "| quantity | paper | ours | difference |", "|---|---|---|---|",
              _row("force step rise (simulated)", PAPER["force_step_rise_ms"], m["force_step_rise_ms"], " ms"),

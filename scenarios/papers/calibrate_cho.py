@@ -155,7 +155,7 @@ def write_defaults(cal: Calibration, path=None) -> None:
     for name, value in new.items():
         if name in UNKNOWNS:
             _, lo, hi = UNKNOWNS[name]
-            src = (f"calibrated to the thesis's {cal.target_set} step/breakaway numbers by scenarios/calibrate_cho.py, "
+            src = (f"calibrated to the thesis's {cal.target_set} step/breakaway numbers by scenarios/papers/calibrate_cho.py, "
                    f"bounds {lo:g} to {hi:g}")
         else:
             src = "P_s/2: null equilibrium of the symmetric underlapped valve at v_i = 0"
@@ -166,7 +166,7 @@ def write_defaults(cal: Calibration, path=None) -> None:
             raise RuntimeError(f"cannot find {name} in {path}")
     reached = ", ".join(f"{k} {v:.4g}" for k, v in cal.reached.items())
     text = re.sub(r'^provenance = .*$', f'provenance = "calibrated to the thesis\'s {cal.target_set} numbers by '
-                  f'scenarios/calibrate_cho.py from START; linear model reaches: {reached}"', text, count=1,
+                  f'scenarios/papers/calibrate_cho.py from START; linear model reaches: {reached}"', text, count=1,
                   flags=re.M)
     path.write_text(text)
     reload_parameter_files()

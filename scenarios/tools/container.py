@@ -17,9 +17,9 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from .catalogue import resolve_scenario
+from ..catalogue import resolve_scenario
 from .interop import exported_structure
-from .model import ScenarioError
+from ..model import ScenarioError
 
 
 def export_container(name: str, out: Path, overrides: dict[str, Any] | None = None,
@@ -30,7 +30,7 @@ def export_container(name: str, out: Path, overrides: dict[str, Any] | None = No
     from fmpy.container_fmu.config import Component, Connection
     from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-    from .run import DEFAULT_FMU_DIR
+    from ..run import DEFAULT_FMU_DIR
 
     fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
     resolved = resolve_scenario(name, overrides or {})

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .catalogue import resolve_scenario
-from .reference import simulate_fixed_step
-from .run import simulate
+from ..catalogue import resolve_scenario
+from ..reference import simulate_fixed_step
+from ..run import simulate
 
 #: scenario -> (overrides, baseline RK4 step [s] or None for the plant step, why)
 BENCHMARKS = {

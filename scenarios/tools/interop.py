@@ -21,9 +21,9 @@ import numpy as np
 
 from components.sources import KINDS
 
-from .catalogue import ResolvedScenario, resolve_scenario
-from .model import ComponentSpec, Connection, ScenarioError, SystemStructure
-from .ssp import write_ssd
+from ..catalogue import ResolvedScenario, resolve_scenario
+from ..model import ComponentSpec, Connection, ScenarioError, SystemStructure
+from ..ssp import write_ssd
 
 
 def source_name(target: str) -> str:
@@ -49,7 +49,7 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
     """Write ``out/<name>.ssp`` and return its path."""
     from fmpy import read_model_description
 
-    from .run import DEFAULT_FMU_DIR
+    from ..run import DEFAULT_FMU_DIR
 
     fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
     resolved = resolve_scenario(name, overrides or {})
@@ -115,7 +115,7 @@ def fmu_with_start_values(fmu: Path, values: dict[str, float]) -> bytes:
 
 
 def _read_ssd_from_ssp(ssp: Path) -> SystemStructure:
-    from .ssp import read_ssd
+    from ..ssp import read_ssd
 
     with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(ssp) as z:
         z.extract("SystemStructure.ssd", tmp)

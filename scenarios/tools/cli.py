@@ -14,9 +14,9 @@ from pathlib import Path
 
 from components.parameters import ParameterError
 
-from .catalogue import load_scenario, scenario_names, settable
-from .model import ScenarioError
-from .run import DEFAULT_FMU_DIR, run_to_files
+from ..catalogue import load_scenario, scenario_names, settable
+from ..model import ScenarioError
+from ..run import DEFAULT_FMU_DIR, run_to_files
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -88,9 +88,9 @@ def cmd_reproduce(args) -> int:
         raise ScenarioError(f"unknown paper {args.paper!r}; valid: {', '.join(PAPERS)}")
     out = _writable(args.out)
     if args.paper == "kim1992":
-        from .reproduce_kim import reproduce
+        from ..papers.reproduce_kim import reproduce
     else:
-        from .reproduce_cho import reproduce
+        from ..papers.reproduce_cho import reproduce
     reproduce(out, Path(args.fmus), show_progress=not args.quiet)
     print(f"wrote {out}/ (figures, csv/, metrics.json, report.md)")
     return 0
@@ -99,7 +99,7 @@ def cmd_reproduce(args) -> int:
 def cmd_calibrate(args) -> int:
     if args.paper != "cho2001":
         raise ScenarioError(f"only cho2001 has unknown parameters to calibrate; got {args.paper!r}")
-    from .calibrate_cho import TARGETS, UNKNOWNS, calibrate, explain, write_defaults
+    from ..papers.calibrate_cho import TARGETS, UNKNOWNS, calibrate, explain, write_defaults
 
     if args.targets not in TARGETS:
         raise ScenarioError(f"unknown target set {args.targets!r}; valid: {', '.join(TARGETS)}")
@@ -135,7 +135,7 @@ def cmd_sweep(args) -> int:
     common = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=Path(args.fmus),
                   progress=not args.quiet)
     if args.study:
-        from .studies import STUDIES
+        from ..papers.studies import STUDIES
         if args.study not in STUDIES:
             raise ScenarioError(f"unknown study {args.study!r}; valid: {', '.join(STUDIES)}")
         fn = STUDIES[args.study]

@@ -1,0 +1,1 @@
+"""The two papers' reproductions, the Cho calibration and the design studies."""

@@ -1,0 +1,1 @@
+"""User tools over the engine: command line, sweeps, SSP/container export, benchmarks."""
