@@ -162,12 +162,21 @@ def breakaway_gain(g: control.TransferFunction) -> float:
 
 
 def bandwidth_hz(g: control.TransferFunction) -> float:
-    """-3 dB frequency of ``g`` relative to its DC gain [Hz]."""
+    """Frequency [Hz] where ``|g|`` first falls to ``1/sqrt(2)`` of its DC gain (-3 dB): bracketed on a
+    log grid, then solved to 1e-10 relative (the grid alone is 0.23 % coarse)."""
+    from scipy.optimize import brentq
+
     dc = abs(control.dcgain(g))
     w = np.logspace(-1, 5, 6001)
     mag = np.abs(np.asarray(g(1j * w)).ravel())
     below = np.nonzero(mag < dc / math.sqrt(2))[0]
-    return float(w[below[0]] / (2 * math.pi)) if below.size else math.nan
+    if not below.size:
+        return math.nan
+    i = below[0]
+    if i == 0:
+        return float(w[0] / (2 * math.pi))
+    excess = lambda x: abs(complex(np.asarray(g(1j * math.exp(x))).ravel()[0])) - dc / math.sqrt(2)
+    return float(math.exp(brentq(excess, math.log(w[i - 1]), math.log(w[i]), xtol=1e-12)) / (2 * math.pi))
 
 
 def pid_coefficient_map(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

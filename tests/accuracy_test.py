@@ -82,10 +82,18 @@ def test_plain_zoh_cut_is_what_the_jacobian_coupling_fixes(fmu_dir):
 
 
 def test_no_step_size_diverges_velocity_system(fmu_dir):
+    """Exchange steps from 1e-5 to 1e-3 s: the whole speed transient within 1e-3 of its range of the
+    monolithic run, and the error falls with the step (second order: 100 times from 1e-3 to 1e-4 s)."""
     base = dict(stop_time=0.3, controller="feedback_linearization", reference=50, output_interval=1e-3)
-    for h in (1e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3):
+    ref = simulate_reference(resolve_scenario("velocity_step", base)).signals
+    errors = {}
+    for h in (1e-5, 1e-4, 2.5e-4, 1e-3):
         r = simulate(resolve_scenario("velocity_step", dict(base, step_size=h)), fmu_dir)
-        assert r.ok and np.all(np.isfinite(r["motor.omega"])) and abs(r["motor.omega"][-1] - 50) < 1.0, h
+        assert r.ok, (h, r.error)
+        b = np.interp(r.time, ref["time"], ref["motor.omega"])
+        errors[h] = float(np.max(np.abs(r["motor.omega"] - b)) / np.ptp(ref["motor.omega"]))
+    assert max(errors.values()) < 1e-3, errors
+    assert errors[1e-3] > 30 * errors[1e-4] > 30 * errors[1e-5], errors
 
 
 ALL = [n for n in scenario_names()]
@@ -107,10 +115,15 @@ def test_every_scenario_ten_times_step(fmu_dir, name):
     assert max(errs.values()) <= TOL_TEN_TIMES, errs
 
 
-@pytest.mark.parametrize("h", [2e-3, 5e-3])
-def test_force_system_stays_stable_at_large_steps(fmu_dir, h):
-    """The FMUs integrate their stiff states themselves: 5 ms exchange (50x the spool limit of RK4) is fine."""
-    r = simulate(resolve_scenario("force_step", dict(stop_time=0.4, step_size=h)), fmu_dir)
-    ref = simulate_reference(resolve_scenario("force_step", dict(stop_time=0.4, output_interval=h))).signals
-    assert r.ok and np.all(np.isfinite(r["cylinder.F"]))
-    assert r["cylinder.F"][-1] == pytest.approx(ref["cylinder.F"][-1], rel=0.01)
+def test_force_system_follows_the_transient_at_large_steps(fmu_dir):
+    """The FMUs integrate their stiff states themselves, so exchange steps of 2 and 5 ms (20 and 50 times the
+    paper's) stay stable and follow the whole transient: measured 0.77 % and 5.0 % of the range, bounded
+    here by 1 % and 6 %, and the error is second order in the step (ratio 6.25 for 2 -> 5 ms)."""
+    errors = {}
+    for h in (2e-3, 5e-3):
+        r = simulate(resolve_scenario("force_step", dict(stop_time=0.4, step_size=h)), fmu_dir)
+        assert r.ok, (h, r.error)
+        ref = simulate_reference(resolve_scenario("force_step", dict(stop_time=0.4, output_interval=h))).signals
+        errors[h] = max(float(np.max(np.abs(r[c] - ref[c])) / np.ptp(ref[c])) for c in ("cylinder.F", "cylinder.y"))
+    assert errors[2e-3] < 0.01 and errors[5e-3] < 0.06, errors
+    assert 4.0 < errors[5e-3] / errors[2e-3] < 9.0, errors

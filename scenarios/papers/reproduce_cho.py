@@ -20,7 +20,7 @@ import numpy as np
 from components.cho_linear import (ChoLinearParameters, bandwidth_hz, breakaway_gain, g_fu, g_yu, load_poles,
                                    pid_coefficient_map, step_response, step_timing)
 
-from .calibrate_cho import TARGETS
+from .calibrate_cho import TARGETS, UNKNOWNS, calibrate
 from ..catalogue import resolve_scenario
 from ..reference import component_parameters
 from ..run import Progress, simulate, write_csv
@@ -32,6 +32,8 @@ KP_VALUES = (1.7e-3, 2.7e-3, 11.7e-3)
 #: force reference of the closed-loop runs [N]: small enough that K_p = 11.7e-3 stays inside the +-10 V
 #: amplifier limit (the thesis's analysis is linear)
 CLOSED_LOOP_REFERENCE_N = 500.0
+#: overshoot limits [%] under which the highest P-control bandwidth is compared (the verdict uses 5 %)
+OVERSHOOT_LIMITS_PCT = (2.0, 5.0, 10.0)
 #: small-signal test: command amplitude [V] and frequencies [Hz]
 SMALL_SIGNAL_V = 0.25
 FREQUENCIES_HZ = (1.0, 3.0, 10.0, 30.0, 60.0)
@@ -86,16 +88,23 @@ def compare_bode(rows: list[dict], p: ChoLinearParameters) -> list[dict]:
 
 
 def closed_loop_metrics(p: ChoLinearParameters, kp: float, run) -> dict:
+    """Steady-state error, overshoot and stability of one co-simulated P force loop, with the linear model's
+    closed-loop poles: the damping of the dominant pole (the one nearest the imaginary axis) and the least
+    damping of any pole (the hydraulic mode, which stays near its open-loop value)."""
     t, f, r = run.time, run["cylinder.F"], run["controller.r"]
     ref = r[-1]
     cl = control.feedback(kp * g_fu(p), 1)
-    stable_lin = bool(np.all(np.real(cl.poles()) < 0))
+    poles = cl.poles()
+    stable_lin = bool(np.all(np.real(poles) < 0))
     tail = t >= t[-1] - 0.05
     settled = float(np.ptp(f[tail])) < 0.01 * abs(ref)
+    dominant = poles[np.argmin(np.abs(np.real(poles)))]
     return dict(steady_state_error=float((ref - f[-1]) / ref), steady_state_error_linear=float(
         1 / (1 + kp * control.dcgain(g_fu(p)))), overshoot_pct=float(100 * max(0.0, (f.max() - f[-1]) / f[-1])),
         stable=bool(stable_lin and settled and np.all(np.isfinite(f))), stable_linear=stable_lin,
-        dominant_damping=float(min(-np.real(z) / abs(z) for z in cl.poles() if abs(z) > 0)))
+        dominant_pole=[float(dominant.real), float(abs(dominant.imag))],
+        dominant_pole_damping=float(-dominant.real / abs(dominant)),
+        least_pole_damping=float(min(-np.real(z) / abs(z) for z in poles if abs(z) > 0)))
 
 
 def max_bandwidth(g: control.TransferFunction, overshoot_limit_pct: float = 5.0) -> tuple[float, float]:
@@ -144,22 +153,21 @@ def _fig(path, plot_fn, title, nrows=1):
     plt.close(fig)
 
 
-def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True) -> dict:
-    out = Path(out)
-    (out / "csv").mkdir(parents=True, exist_ok=True)
-    bar = Progress("cho2001", delay=0.0) if show_progress else None
-    tick = [0]
-    n_ticks = 6 + len(KP_VALUES) + len(FREQUENCIES_HZ)
+class _Ticker:
+    """Progress over the reproduction's sections (``None`` bar: quiet)."""
 
-    def progress():
-        tick[0] += 1
-        if bar:
-            bar(min(1.0, tick[0] / n_ticks))
+    def __init__(self, show: bool, total: int):
+        self.bar = Progress("cho2001", delay=0.0) if show else None
+        self.done, self.total = 0, total
 
-    p = linear_model()
-    gf, gy = g_fu(p), g_yu(p)
-    metrics: dict = {}
-    # --- open-loop steps (co-simulation, 5 V) --------------------------------------------------------
+    def __call__(self, n: int = 1) -> None:
+        self.done += n
+        if self.bar:
+            self.bar(min(1.0, self.done / self.total))
+
+
+def _open_loop_steps(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
+    """Figs. 3.2/3.3: 5 V open-loop steps, co-simulated, against the linear model."""
     step = simulate(resolve_scenario("force_step", dict(stop_time=0.5)), fmu_dir)
     write_csv(step, out / "csv" / "fig3_2_3_3_step.csv")
     fr, fd = step_timing(step.time, step["cylinder.F"])
@@ -168,34 +176,50 @@ def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True
                    position_step_delay_ms=1e3 * pd)
     t_lin = np.linspace(0, 0.5, 5001)
     amp = float(step["valve.v_i"][-1])
-    lin_f, lin_y = amp * step_response(gf, t_lin), amp * step_response(gy, t_lin)
-    progress()
-    for fig, col, lin, unit, scale, key in (("fig3_2", "cylinder.F", lin_f, "kN", 1e-3, "force"),
-                                            ("fig3_3", "cylinder.y", lin_y, "mm", 1e3, "position")):
+    for fig, col, g, unit, scale, key in (("fig3_2", "cylinder.F", g_fu(p), "kN", 1e-3, "force"),
+                                          ("fig3_3", "cylinder.y", g_yu(p), "mm", 1e3, "position")):
+        lin = amp * step_response(g, t_lin)
+
         def plot(axes, col=col, lin=lin, unit=unit, scale=scale, key=key):
             ax = axes[0]
             ax.plot(step.time, step[col] * scale, label="FMU co-simulation (nonlinear)")
             ax.plot(t_lin, lin * scale, "--", label="linear model G_%su" % ("f" if key == "force" else "y"))
-            yf = step[col][-1] * scale
-            d = PAPER[f"{key}_step_delay_ms"] * 1e-3
-            ax.axvline(d, color="r", lw=0.8, ls=":", label=f"paper: delay {PAPER[f'{key}_step_delay_ms']:g} ms")
-            ax.axhline(0.5 * yf, color="gray", lw=0.5)
+            d = PAPER[f"{key}_step_delay_ms"]
+            ax.axvline(d * 1e-3, color="r", lw=0.8, ls=":", label=f"paper: delay {d:g} ms")
+            ax.axhline(0.5 * step[col][-1] * scale, color="gray", lw=0.5)
             ax.set_xlabel("time [s]")
             ax.set_ylabel(f"{col} [{unit}]")
             ax.set_title(f"ours: rise {metrics[f'{key}_step_rise_ms']:.1f} ms, delay {metrics[f'{key}_step_delay_ms']:.1f}"
-                         f" ms; paper: rise {PAPER[f'{key}_step_rise_ms']:g} ms, delay "
-                         f"{PAPER[f'{key}_step_delay_ms']:g} ms", fontsize=8)
+                         f" ms; paper: rise {PAPER[f'{key}_step_rise_ms']:g} ms, delay {d:g} ms", fontsize=8)
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
         _fig(out / f"{fig}_cho2001.png", plot, f"{'Fig. 3.2' if key == 'force' else 'Fig. 3.3'} analogue: "
              f"{key} response to a {amp:g} V step (open loop)")
-    # --- 1 Hz tracking --------------------------------------------------------------------------------
+
+
+def _experiment_set(fmu_dir, metrics: dict) -> None:
+    """The second calibration (the experiment's 84/40 ms): the linear model's numbers and a co-simulated step."""
+    cal = calibrate("experiment")
+    valve = {f"valve.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "pressure_valve"}
+    cyl = {f"cylinder.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "cylinder"}
+    ps = cal.values["supply_pressure"]
+    run = simulate(resolve_scenario("force_step", dict(stop_time=0.5, **valve, **cyl, **{
+        "cylinder.initial_pressure_a": ps / 2, "cylinder.initial_pressure_b": ps / 2})), fmu_dir)
+    if run.error:
+        raise RuntimeError(f"experiment set: {run.error}")
+    rise, delay = step_timing(run.time, run["cylinder.F"])
+    metrics["experiment_set"] = dict(values=cal.values, linear=cal.reached, force_step_rise_ms=1e3 * rise,
+                                     force_step_delay_ms=1e3 * delay)
+
+
+def _tracking(out: Path, fmu_dir, p: ChoLinearParameters) -> None:
+    """Figs. 3.6/4.2: 1 Hz open-loop tracking against the linear model."""
     sine = simulate(resolve_scenario("force_sine", {}), fmu_dir)
     write_csv(sine, out / "csv" / "fig3_6_4_2_sine.csv")
-    _, yl = control.forced_response(control.ss(gf), T=sine.time, U=sine["valve.v_i"])
-    _, yyl = control.forced_response(control.ss(gy), T=sine.time, U=sine["valve.v_i"])
-    progress()
-    for fig, col, lin, unit, scale in (("fig3_6", "cylinder.F", yl, "kN", 1e-3), ("fig4_2", "cylinder.y", yyl, "mm", 1e3)):
+    for fig, col, g, unit, scale in (("fig3_6", "cylinder.F", g_fu(p), "kN", 1e-3),
+                                     ("fig4_2", "cylinder.y", g_yu(p), "mm", 1e3)):
+        _, lin = control.forced_response(control.ss(g), T=sine.time, U=sine["valve.v_i"])
+
         def plot(axes, col=col, lin=lin, unit=unit, scale=scale):
             ax = axes[0]
             ax.plot(sine.time, sine[col] * scale, label="FMU co-simulation")
@@ -209,28 +233,25 @@ def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True
             ax.legend(fontsize=7, loc="upper right")
         _fig(out / f"{fig}_cho2001.png", plot, f"{'Fig. 3.6' if fig == 'fig3_6' else 'Fig. 4.2'} analogue: 1 Hz "
              "open-loop tracking")
-    # --- frequency response: simulation against the Bode diagram ---------------------------------------
-    rows = simulated_frequency_response(fmu_dir=fmu_dir)
-    for _ in FREQUENCIES_HZ:
-        progress()
-    cmp = compare_bode(rows, p)
-    metrics["frequency_response_check"] = cmp
-    metrics["force_bandwidth_hz"] = bandwidth_hz(gf)
-    metrics["position_bandwidth_hz"] = bandwidth_hz(gy)
+
+
+def _bode(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
+    """Figs. 3.5/4.1: Bode diagrams with small-signal co-simulation points."""
+    cmp = compare_bode(simulated_frequency_response(fmu_dir=fmu_dir), p)
+    metrics.update(frequency_response_check=cmp, force_bandwidth_hz=bandwidth_hz(g_fu(p)),
+                   position_bandwidth_hz=bandwidth_hz(g_yu(p)))
     w = np.logspace(0, 4.5, 600)
-    for fig, g, key in (("fig3_5", gf, "F"), ("fig4_1", gy, "y")):
+    for fig, g, key in (("fig3_5", g_fu(p), "F"), ("fig4_1", g_yu(p), "y")):
         def plot(axes, g=g, key=key):
             resp = np.asarray(g(1j * w)).ravel()
-            axes[0].semilogx(w / (2 * math.pi), 20 * np.log10(np.abs(resp)), label="linear model")
-            axes[1].semilogx(w / (2 * math.pi), np.degrees(np.unwrap(np.angle(resp))), label="linear model")
-            pts = [c for c in cmp if c["signal"] == key]
-            axes[0].plot([c["frequency_hz"] for c in pts], [c["sim_db"] for c in pts], "o", label="co-simulation")
-            lin_unwrapped = {c["frequency_hz"]: c["lin_deg"] for c in pts}
             ph = np.degrees(np.unwrap(np.angle(resp)))
-            axes[1].plot([c["frequency_hz"] for c in pts],
-                         [np.interp(c["frequency_hz"], w / (2 * math.pi), ph) + c["diff_deg"] for c in pts], "o",
-                         label="co-simulation")
-            del lin_unwrapped
+            axes[0].semilogx(w / (2 * math.pi), 20 * np.log10(np.abs(resp)), label="linear model")
+            axes[1].semilogx(w / (2 * math.pi), ph, label="linear model")
+            pts = [c for c in cmp if c["signal"] == key]
+            f_pts = [c["frequency_hz"] for c in pts]
+            axes[0].plot(f_pts, [c["sim_db"] for c in pts], "o", label="co-simulation")
+            axes[1].plot(f_pts, [np.interp(c["frequency_hz"], w / (2 * math.pi), ph) + c["diff_deg"] for c in pts],
+                         "o", label="co-simulation")
             axes[0].set_ylabel("magnitude [dB]" + (" (N/V)" if key == "F" else " (m/V)"))
             axes[1].set_ylabel("phase [deg]")
             axes[1].set_xlabel("frequency [Hz]")
@@ -239,7 +260,11 @@ def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True
                 ax.legend(fontsize=7)
         _fig(out / f"{fig}_cho2001.png", plot, f"{'Fig. 3.5' if key == 'F' else 'Fig. 4.1'} analogue: Bode diagram "
              f"of G_{'fu' if key == 'F' else 'yu'} with small-signal co-simulation points", nrows=2)
-    # --- root loci ------------------------------------------------------------------------------------
+
+
+def _root_loci(out: Path, p: ChoLinearParameters, metrics: dict) -> None:
+    """Figs. 3.8/4.4: root loci, the breakaway gains, zeros against the load poles."""
+    gf, gy = g_fu(p), g_yu(p)
     metrics["breakaway_Kp"] = breakaway_gain(gf)
     metrics["position_breakaway_Kp"] = breakaway_gain(gy)
     metrics["force_loop_zeros"] = [[float(z.real), float(z.imag)] for z in gf.zeros()]
@@ -270,49 +295,91 @@ def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True
                 ax.legend(fontsize=6)
         _fig(out / f"{fig}_cho2001.png", plot, f"{'Fig. 3.8' if fig == 'fig3_8' else 'Fig. 4.4'} analogue: root "
              f"locus of P {'force' if fig == 'fig3_8' else 'position'} control (full, enlarged)", nrows=2)
-    # --- closed-loop P force control ------------------------------------------------------------------------
-    cl_runs = {}
+
+
+def _closed_loop(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict, tick) -> None:
+    """Fig. 3.9: P force control at the thesis's gains, with the steady-state errors marked."""
+    runs = {}
     metrics["closed_loop"] = {}
     for kp in KP_VALUES:
         run = simulate(resolve_scenario("force_p_control", dict(Kp=kp, reference=CLOSED_LOOP_REFERENCE_N)), fmu_dir)
         if run.error:
             raise RuntimeError(run.error)
         write_csv(run, out / "csv" / f"fig3_9_Kp{kp:g}.csv")
-        cl_runs[kp] = run
+        runs[kp] = run
         metrics["closed_loop"][f"{kp:g}"] = closed_loop_metrics(p, kp, run)
-        progress()
+        tick()
 
-    def plot39(axes):
+    def plot(axes):
         ax = axes[0]
-        for kp, run in cl_runs.items():
-            ax.plot(run.time, run["cylinder.F"] * 1e-3, label=f"K_p = {kp:g} V/N")
+        for i, (kp, run) in enumerate(runs.items()):
+            line, = ax.plot(run.time, run["cylinder.F"] * 1e-3, label=f"K_p = {kp:g} V/N")
+            e = metrics["closed_loop"][f"{kp:g}"]["steady_state_error"]
+            x = run.time[-1] * (0.55 + 0.15 * i)          # one arrow per gain, side by side
+            f_end, r_end = run["cylinder.F"][-1] * 1e-3, run["controller.r"][-1] * 1e-3
+            ax.annotate("", xy=(x, f_end), xytext=(x, r_end),
+                        arrowprops=dict(arrowstyle="<->", color=line.get_color(), lw=0.9))
+            ax.text(x, 0.5 * (f_end + r_end), f" steady-state\n error {100 * e:.1f} %", ha="left", va="center",
+                    fontsize=7, color=line.get_color())
         ax.plot(run.time, run["controller.r"] * 1e-3, "k--", lw=0.8, label="reference")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("actuator force [kN]")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    _fig(out / "fig3_9_cho2001.png", plot39, "Fig. 3.9 analogue: closed-loop P force control (FMU co-simulation)")
-    # --- position control for comparison -------------------------------------------------------------------
+        ax.legend(fontsize=7, loc="lower right")
+    _fig(out / "fig3_9_cho2001.png", plot, "Fig. 3.9 analogue: closed-loop P force control (FMU co-simulation), "
+         "steady-state errors marked")
+
+
+def _comparison(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
+    """Position control for comparison: the PID run, the highest P bandwidths, the PID pole placement."""
     pos = simulate(resolve_scenario("position_pid", {}), fmu_dir)
     write_csv(pos, out / "csv" / "position_pid.csv")
-    progress()
-    bw_force, k_force = max_bandwidth(gf)
-    bw_pos, k_pos = max_bandwidth(gy)
-    metrics["p_control_max_bandwidth_hz"] = {"force": bw_force, "force_Kp": k_force, "position": bw_pos,
-                                             "position_Kp": k_pos, "overshoot_limit_pct": 5.0}
+    bw = {}
+    for limit in OVERSHOOT_LIMITS_PCT:
+        (bf, kf), (bp, kpos) = max_bandwidth(g_fu(p), limit), max_bandwidth(g_yu(p), limit)
+        bw[f"{limit:g}"] = {"force": bf, "force_Kp": kf, "position": bp, "position_Kp": kpos,
+                            "force_steady_state_error": float(1 / (1 + kf * control.dcgain(g_fu(p))))}
+    metrics["p_control_max_bandwidth_hz"] = bw
     metrics["pid_pole_placement"] = pid_analysis(p)
     metrics["parameters"] = {k: getattr(p, k) for k in p.__dataclass_fields__}
-    progress()
+
+
+def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True) -> dict:
+    """Every figure and number of the thesis that the FMUs and the linear model can give; writes the PNGs,
+    the CSVs, ``metrics.json`` and ``report.md`` into ``out``."""
+    out = Path(out)
+    (out / "csv").mkdir(parents=True, exist_ok=True)
+    tick = _Ticker(show_progress, 8 + len(KP_VALUES))
+    p = linear_model()
+    metrics: dict = {}
+    _open_loop_steps(out, fmu_dir, p, metrics)
+    tick()
+    _experiment_set(fmu_dir, metrics)
+    tick()
+    _tracking(out, fmu_dir, p)
+    tick()
+    _bode(out, fmu_dir, p, metrics)
+    tick(2)
+    _root_loci(out, p, metrics)
+    tick()
+    _closed_loop(out, fmu_dir, p, metrics, tick)
+    _comparison(out, fmu_dir, p, metrics)
+    tick()
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text(report(metrics))
-    if bar:
-        bar(1.0)
+    tick(tick.total - tick.done)
     return metrics
 
 
 def _row(name, paper, ours, unit=""):
     diff = "" if paper is None or ours is None else f"{ours - paper:+.3g}{unit} ({100 * (ours - paper) / paper:+.0f} %)"
     return f"| {name} | {'' if paper is None else f'{paper:g}{unit}'} | {ours:.4g}{unit} | {diff} |"
+
+
+def _bandwidth_sentence(bw: dict) -> str:
+    return "; ".join(f"at most {lim} % overshoot: force {v['force']:.3g} Hz (K_p = {v['force_Kp']:.3g} V/N, "
+                     f"steady-state error {100 * v['force_steady_state_error']:.0f} %), position {v['position']:.3g} Hz"
+                     for lim, v in bw.items())
 
 
 def report(m: dict) -> str:
@@ -323,55 +390,58 @@ def report(m: dict) -> str:
     worst_db = max(abs(c["diff_db"]) for c in fr)
     worst_deg = max(abs(c["diff_deg"]) for c in fr)
     cl = m["closed_loop"]
-    bw = m["p_control_max_bandwidth_hz"]
+    bw_all = m["p_control_max_bandwidth_hz"]
+    bw = bw_all["5"]
+    ex = m["experiment_set"]
     lines = ["# Cho (2001) reproduced with the HydroServo FMUs", "",
              "Parameters: `components/params/cho2001.toml` (the unknowns calibrated to the thesis's simulated numbers, "
-             "`scenarios/papers/calibrate_cho.py`). Rise = 10-90 %, delay = 0-50 % of the final value. Open-loop runs are "
-             "5 V steps; numbers below are from the FMU co-simulation (plant step 0.1 ms) unless marked linear.", "",
-             "## Numbers the thesis states", "", "| quantity | paper | ours | difference |", "|---|---|---|---|",
+             "`scenarios/papers/calibrate_cho.py`). Rise = 10-90 %, delay = 0-50 % of the final value. Open-loop runs "
+             "are 5 V steps; numbers below are from the FMU co-simulation (plant step 0.1 ms) unless marked linear.",
+             "", "## Numbers the thesis states", "", "| quantity | paper | ours | difference |", "|---|---|---|---|",
              _row("force step rise (simulated)", PAPER["force_step_rise_ms"], m["force_step_rise_ms"], " ms"),
              _row("force step delay (simulated)", PAPER["force_step_delay_ms"], m["force_step_delay_ms"], " ms"),
              _row("position step rise (simulated)", PAPER["position_step_rise_ms"], m["position_step_rise_ms"], " ms"),
              _row("position step delay (simulated)", PAPER["position_step_delay_ms"], m["position_step_delay_ms"], " ms"),
              _row("P-control breakaway K_p", PAPER["breakaway_Kp"], m["breakaway_Kp"], " V/N"),
-             _row("experiment: rise", PAPER["experiment_rise_ms"], m["force_step_rise_ms"], " ms"),
-             _row("experiment: delay", PAPER["experiment_delay_ms"], m["force_step_delay_ms"], " ms"), "",
-             "The experiment's 84 ms / 40 ms is reached by the second calibration set "
-             f"(`calibrate('experiment')`: {TARGETS['experiment']}); the default set is the simulated one. The position "
-             "delay of 29 ms cannot be reached together with the force delay of 39 ms: G_yu = G_fu/(m_p s^2 + b_p s + "
-             "k_p) and the load mode is near 500 Hz, so both steps have the same shape.", "",
-             "## Conclusions of the thesis, tested", ""]
-    g0 = m["parameters"]
-    dc = g0["ap"] * g0["kf"] * g0["kq"] * g0["kp"] / (g0["kc"] * g0["kp"] * g0["ks"] + g0["ar"] * g0["kq"] * g0["kp"])
-    err_at_best = 1 / (1 + bw["force_Kp"] * dc)
-    limited = err_at_best > 0.1
-    pos_better = bw["position"] > 1.5 * bw["force"]
+             _row("experiment: rise (experiment set)", PAPER["experiment_rise_ms"], ex["force_step_rise_ms"], " ms"),
+             _row("experiment: delay (experiment set)", PAPER["experiment_delay_ms"], ex["force_step_delay_ms"], " ms"),
+             "", "The default set is calibrated to the thesis's simulated numbers; with it the step does not match the "
+             f"experiment (rise {m['force_step_rise_ms']:.1f} ms against 84 ms). The second set "
+             f"(`calibrate('experiment')`, targets {TARGETS['experiment']}) reaches rise "
+             f"{ex['force_step_rise_ms']:.1f} ms and delay {ex['force_step_delay_ms']:.1f} ms in co-simulation "
+             f"(linear model {ex['linear']['force_step_rise_ms']:.1f} / {ex['linear']['force_step_delay_ms']:.1f} ms, "
+             f"breakaway {ex['linear']['breakaway_Kp']:.4g} V/N), with P_s = {ex['values']['supply_pressure'] * 1e-5:.0f} "
+             "bar. The position delay of 29 ms cannot be reached together with the force delay of 39 ms: "
+             "G_yu = G_fu/(m_p s^2 + b_p s + k_p) and the load mode is near 500 Hz, so both steps have the same "
+             "shape.", "", "## Conclusions of the thesis, tested", ""]
     lines += [f"* **The poles of the driven load become zeros of the open-loop force transfer function: "
-              f"{'confirmed' if zmatch < 1e-6 * np.max(np.abs(lp)) else 'NOT confirmed'}.** "
-              f"Zeros of G_fu: {', '.join(f'{z.real:.1f}{z.imag:+.1f}j' for z in zeros)} 1/s; roots of "
-              f"m_p s^2 + b_p s + k_p: {', '.join(f'{z.real:.1f}{z.imag:+.1f}j' for z in lp)} 1/s (largest "
-              f"difference {zmatch:.2g} 1/s). Feedback cannot move them: two closed-loop poles end on them.",
-              f"* **Force control with a simple algorithm is bandwidth-limited: "
-              f"{'confirmed' if limited else 'NOT confirmed'}.** With P control and at most 5 % overshoot the force "
-              f"loop reaches {bw['force']:.3g} Hz (K_p = {bw['force_Kp']:.3g} V/N) and still misses the reference by "
-              f"{100 * err_at_best:.0f} % in steady state; the open loop has {m['force_bandwidth_hz']:.3g} Hz. At the "
-              f"thesis's gains ({CLOSED_LOOP_REFERENCE_N:g} N step, co-simulation): "
-              + "; ".join(f"K_p = {k}: steady-state error {100 * v['steady_state_error']:.1f} % (linear "
-                          f"{100 * v['steady_state_error_linear']:.1f} %), overshoot {v['overshoot_pct']:.1f} %, "
-                          f"{'stable' if v['stable'] else 'NOT stable'}" for k, v in cl.items())
-              + ". Past the breakaway gain the poles leave the real axis and the response overshoots before the "
-                "error is gone.",
-              f"* **Position control is not limited that way: {'confirmed' if pos_better else 'NOT confirmed'} by the "
-              f"P-control bandwidth.** G_yu has no zeros (the load poles cancel); P position control reaches "
-              f"{bw['position']:.3g} Hz with at most 5 % overshoot (K_p = {bw['position_Kp']:.3g} V/m), "
-              f"{bw['position'] / bw['force']:.2g} times the force loop. "
-              + ("" if pos_better else
-                 "With this valve both loops are limited by the same slow valve/spool pole pair (the breakaway on the "
-                 "real axis), long before the load zeros near 500 Hz matter, so the difference the thesis draws does "
-                 "not show in the achievable bandwidth of a P loop. It shows at high gain: the force loop's closed-loop "
-                 "poles are captured by the lightly damped load zeros (damping "
-                 f"{-lp[0].real / abs(lp[0]):.2f}), the position loop's are not. ")
-              + "An integrator removes the position loop's steady-state error (scenario position_pid).", ""]
+              f"{'confirmed' if zmatch < 1e-6 * np.max(np.abs(lp)) else 'NOT confirmed'}.** Criterion: the zeros of "
+              f"G_fu equal the roots of m_p s^2 + b_p s + k_p. Zeros of G_fu: "
+              f"{', '.join(f'{z.real:.1f}{z.imag:+.1f}j' for z in zeros)} 1/s; roots: "
+              f"{', '.join(f'{z.real:.1f}{z.imag:+.1f}j' for z in lp)} 1/s (largest difference {zmatch:.2g} 1/s). "
+              "Feedback cannot move them: two closed-loop poles end on them.",
+              f"* **Force control with a simple algorithm is bandwidth-limited: confirmed for accuracy, NOT confirmed "
+              f"as a property of force control.** Criterion: the highest closed-loop bandwidth (-3 dB) of a P loop "
+              f"whose step overshoots at most 5 %, and the steady-state error left there. The force loop reaches "
+              f"{bw['force']:.3g} Hz (K_p = {bw['force_Kp']:.3g} V/N) and still misses the reference by "
+              f"{100 * bw['force_steady_state_error']:.0f} %; the open loop has {m['force_bandwidth_hz']:.3g} Hz. "
+              f"Position P control reaches {bw['position']:.3g} Hz under the same criterion ("
+              f"{bw['position'] / bw['force']:.2f} times the force loop), so the limit is not the load zeros the "
+              "thesis names: both loops are limited by the same slow valve/spool pole pair (the breakaway on the real "
+              "axis), long before the load zeros near 500 Hz matter. The comparison holds under other overshoot "
+              f"limits: {_bandwidth_sentence(bw_all)}. The load zeros show at high gain: the force loop's "
+              f"closed-loop poles are captured by them (damping {-lp[0].real / abs(lp[0]):.2f}), the position "
+              "loop's are not.",
+              f"* **At the thesis's gains** ({CLOSED_LOOP_REFERENCE_N:g} N step, co-simulation; linear model in "
+              "brackets): " + "; ".join(
+                  f"K_p = {k}: steady-state error {100 * v['steady_state_error']:.1f} % "
+                  f"({100 * v['steady_state_error_linear']:.1f} %), overshoot {v['overshoot_pct']:.1f} %, dominant "
+                  f"pole damping {v['dominant_pole_damping']:.2f}, least damping of any pole (the hydraulic mode) "
+                  f"{v['least_pole_damping']:.3f}, {'stable' if v['stable'] else 'NOT stable'}"
+                  for k, v in cl.items())
+              + ". Past the breakaway gain the dominant poles leave the real axis and the response overshoots "
+                "before the error is gone.",
+              "* **An integrator removes the position loop's steady-state error** (scenario position_pid).", ""]
     pid = m["pid_pole_placement"]
     lines += ["## PID pole placement (3.10-3.12, 4.6-4.7)", "",
               f"* Force loop: the closed-loop polynomial has degree {pid['force']['degree']}; the three gains enter "

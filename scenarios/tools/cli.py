@@ -89,9 +89,14 @@ def cmd_reproduce(args) -> int:
     out = _writable(args.out)
     if args.paper == "kim1992":
         from ..papers.reproduce_kim import reproduce
+
+        reproduce(out, Path(args.fmus), show_progress=not args.quiet, loaded_start=args.loaded_start)
     else:
+        if args.loaded_start != "equilibrium":
+            raise ScenarioError("--loaded-start applies to kim1992 only")
         from ..papers.reproduce_cho import reproduce
-    reproduce(out, Path(args.fmus), show_progress=not args.quiet)
+
+        reproduce(out, Path(args.fmus), show_progress=not args.quiet)
     print(f"wrote {out}/ (figures, csv/, metrics.json, report.md)")
     return 0
 
@@ -208,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Reproduce cho2001 or kim1992 with the FMU co-simulation: every figure as PNG "
                                     "(paper figure number in the name), the CSVs, metrics.json and report.md.")
     pp.add_argument("paper", help="cho2001 | kim1992")
+    pp.add_argument("--loaded-start", choices=("equilibrium", "zero"), default="equilibrium",
+                    help="kim1992: runs loaded from t = 0 start at standstill with the load held (default) or "
+                         "from the zero state")
     _io(pp)
     pp.set_defaults(func=cmd_reproduce)
     pc = sub.add_parser("calibrate", help="fit the thesis's unknown parameters (cho2001)",
