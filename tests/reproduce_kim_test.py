@@ -91,6 +91,7 @@ def _measures(t, w, u, p_l, run, ideal):
     i90 = min(np.searchsorted(t, 0.9), len(t) - 1)
     first = lambda lv: t[np.argmax(w >= lv)]
     out = dict(rise_ms=1e3 * (first(0.9 * r) - first(0.1 * r)) if np.any(w >= 0.9 * r) else None,
+               ideal_rise_ms=1e3 * (t[np.argmax(ideal >= 0.9 * r)] - t[np.argmax(ideal >= 0.1 * r)]),
                min_speed=w.min(), ss_error_0p9s=r - w[i90], ss_error_end=r - w[-1],
                max_dev_from_itae=np.max(np.abs(w - _itae(t, r))[:i90]),
                max_dev_from_ideal=np.max(np.abs(w - ideal)[:i90]),
@@ -147,7 +148,7 @@ def test_kim_every_metric_against_the_monolithic_run(kim):
             if value is None:
                 assert got[key] is None, (run.key, key)
                 continue
-            if key in ("rise_ms",):
+            if key in ("rise_ms", "ideal_rise_ms"):
                 tol = TOL["ms"]
             elif key == "recovery_s":
                 tol = TOL["s"]
