@@ -107,7 +107,7 @@ class GearMotor:
         b0, b1, b2, tc, ws = self.b0, self.b1, self.b2, self.tc, self.ws
         c0, c1, pr2, e = self.c0, self.c1, self.pr * self.pr, 0.5 * (self.n - 1.0)
         qs, qt = q.dq_dp, q.dq_dt
-        q0 = q.q - qs * q.p_lin
+        q0 = q.q - qs * q.p_lin - qt * q.tau_lin       # FlowPort.flow(p, tau) = q0 + qs p + qt tau
         bl = load.damping
         t0 = load.torque - bl * load.omega_lin
         tanh = math.tanh

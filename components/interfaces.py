@@ -12,7 +12,10 @@ linearised supply::
     Q(p, tau) = Q_lin + dQ/dp * (p - p_lin) + dQ/dt * tau        (hydraulic port)
     F(y, v, a) = F_lin + k (y - y_lin) + b (v - v_lin) + m a      (mechanical port)
 
-``tau`` is the time since the start of the receiving FMU's step.  This is the
+``tau`` is the time since the start of the receiving FMU's step.  A valve's
+port also carries ``t_Q``, the time its flow was evaluated; a receiver stepping
+after it (Gauss-Seidel, valve first) reads the flow at that time and so gets
+the valve's response to the same step's command (:func:`evaluation_offset`).  This is the
 "valve passes its flow-pressure slope" coupling of the coupling study (stable
 at every step size tried), generalised to the loads; for a linear load it is
 exact.  A master that connects only the values (slopes left at their start
@@ -43,9 +46,22 @@ class FlowPort:
     dq_dp: float = 0.0   #: slope with respect to the receiving pressure [m^3/(s*Pa)]
     p_lin: float = 0.0   #: pressure at which ``q`` was evaluated [Pa]
     dq_dt: float = 0.0   #: rate of change of ``q`` [m^3/s^2]
+    tau_lin: float = 0.0  #: when ``q`` was evaluated, from the start of the receiver's step [s]
 
     def flow(self, p: float, tau: float) -> float:
-        return self.q + self.dq_dp * (p - self.p_lin) + self.dq_dt * tau
+        """``Q(p, tau) = q + dq/dp (p - p_lin) + dq/dt (tau - tau_lin)``, ``tau`` from the step start."""
+        return self.q + self.dq_dp * (p - self.p_lin) + self.dq_dt * (tau - self.tau_lin)
+
+
+def evaluation_offset(t_q: float, t: float, h: float) -> float:
+    """``tau_lin`` of a port evaluated at time ``t_q``, for a receiver stepping from ``t`` by ``h`` [s].
+
+    A valve that steps before its receiver (Gauss-Seidel) evaluates its flow at the end of the step,
+    ``t_q = t + h``: the receiver then interpolates back over the step instead of extrapolating from
+    ``t`` -- no exchange delay.  Under Jacobi, or with ``t_q`` not connected (start value 0),
+    ``t_q <= t`` and the offset is 0: the port is read as evaluated at the step start, as before.
+    """
+    return min(max(t_q - t, 0.0), h)
 
 
 @dataclass

@@ -44,6 +44,8 @@ HERE = Path(__file__).resolve().parent
 EXPERIMENT_DIR = HERE / "experiments"
 SYSTEM_DIR = HERE / "systems"
 EXPERIMENT_KEYS = ("stop_time", "step_size", "output_interval")
+#: ``order`` setting: the experiment file's groups, or one Jacobi group (how other masters step the FMUs)
+ORDERS = ("experiment", "jacobi")
 
 
 def scenario_names() -> list[str]:
@@ -102,7 +104,7 @@ class ResolvedScenario:
 def parse_value(key: str, text: Any) -> Any:
     if isinstance(text, (int, float)):
         return float(text)
-    if key == "coupling":
+    if key in ("coupling", "order"):
         return str(text)
     try:
         v = float(text)
@@ -128,7 +130,9 @@ def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
             for p in scenario.parameters.values()]
     rows += [("stop_time", f"{e.stop_time:g}", "s", "end of the run"),
              ("step_size", f"{e.step_size:g}", "s", "plant communication step"),
-             ("coupling", "interface_jacobian", "", "interface_jacobian | zoh")]
+             ("coupling", "interface_jacobian", "", "interface_jacobian | zoh"),
+             ("order", "experiment", "", "experiment (valves before what they feed) | jacobi (every component in "
+                                         "one group, as libcosim and FMPy's SSP runner step them)")]
     for name, h in e.steps.items():
         rows.append((f"{name}.step", f"{h:g}", "s", f"communication step of {name}"))
     return rows
@@ -157,6 +161,11 @@ def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = No
             setattr(e, key, value)
         elif key == "coupling":
             coupling = value
+        elif key == "order":
+            if value not in ORDERS:
+                raise ScenarioError(f"order={value!r}: valid: {', '.join(ORDERS)}")
+            if value == "jacobi":
+                e.order = []                       # one group: every component steps from the same inputs
         elif "." in key:
             inst, var = key.split(".", 1)
             if inst not in comp_names:
@@ -166,7 +175,7 @@ def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = No
             else:
                 fmu_params.setdefault(inst, {})[var] = value
         else:
-            valid = sorted(values) + list(EXPERIMENT_KEYS) + ["coupling", "<instance>.<parameter>"]
+            valid = sorted(values) + list(EXPERIMENT_KEYS) + ["coupling", "order", "<instance>.<parameter>"]
             raise ScenarioError(f"unknown setting {key!r}; valid: {', '.join(valid)}")
     for p in scenario.parameters.values():
         for target in p.targets:

@@ -37,7 +37,7 @@ from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal
 
 #: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
-JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "k_load", "b_load",
+JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "k_load", "b_load",
                              "dpA_dt", "dpB_dt"})
 COUPLINGS = ("interface_jacobian", "zoh")
 #: most communication steps one run may take (the papers' longest run, Kim & Chang's 2 s at 0.1 ms, takes

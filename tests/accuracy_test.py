@@ -75,10 +75,23 @@ def test_no_step_size_diverges_force_system(fmu_dir):
 
 
 def test_plain_zoh_cut_is_what_the_jacobian_coupling_fixes(fmu_dir):
-    """The same cut without interface Jacobians blows up at the thesis-like 1e-4 s step."""
-    r = simulate(resolve_scenario("force_step", dict(stop_time=0.05, coupling="zoh")), fmu_dir)
-    bad = (not r.ok) or np.max(np.abs(r["cylinder.F"])) > 10 * 3800
-    assert bad
+    """The same cut without interface Jacobians, stepped as a Jacobi master does, blows up at the thesis-like
+    1e-4 s step; with the Jacobians it follows the monolithic run under either order."""
+    zoh = simulate(resolve_scenario("force_step", dict(stop_time=0.05, coupling="zoh", order="jacobi")), fmu_dir)
+    assert (not zoh.ok) or np.max(np.abs(zoh["cylinder.F"])) > 10 * 3800
+    for order in ("jacobi", "experiment"):
+        errs = max_rel_errors("force_step", dict(stop_time=0.05, order=order, output_interval=1e-3), fmu_dir)
+        assert max(errs.values()) < 1e-3, (order, errs)
+
+
+def test_valve_first_removes_the_exchange_delay(fmu_dir):
+    """Valve before cylinder, with the flow's time reference t_Q: the cylinder gets the valve's response to the
+    same step's command. At a 1 ms exchange the force step is then 10 times closer to the monolithic run than
+    one Jacobi group, which has the one-step delay (measured 8.0e-5 against 2.0e-3)."""
+    base = dict(stop_time=0.2, step_size=1e-3, output_interval=1e-3)
+    gs = max(max_rel_errors("force_step", base, fmu_dir).values())
+    jacobi = max(max_rel_errors("force_step", dict(base, order="jacobi"), fmu_dir).values())
+    assert gs < 2e-4 and jacobi > 10 * gs, (gs, jacobi)
 
 
 def test_no_step_size_diverges_velocity_system(fmu_dir):

@@ -3,7 +3,7 @@ import numpy as np
 
 from .base import HydroSlave as Fmi2Slave, Var
 from ..cylinder import SPECS, DoubleActingCylinder
-from ..interfaces import FlowPort, TranslationalLoadPort
+from ..interfaces import FlowPort, TranslationalLoadPort, evaluation_offset
 
 
 class Cylinder(Fmi2Slave):
@@ -21,6 +21,8 @@ class Cylinder(Fmi2Slave):
         Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated"),
         Var("dQA_dt", "m3/s2", "rate of change of Q_A"),
         Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
+        Var("t_Q", "s", "time at which Q_A, Q_B were evaluated (not connected, or at most the step start: at the "
+                        "step start)"),
         Var("F_load", "N", "load force on the piston at (y_lin, v_lin), positive opposing extension"),
         Var("k_load", "N/m", "load stiffness dF/dy"),
         Var("b_load", "N.s/m", "load damping dF/dv"),
@@ -44,23 +46,24 @@ class Cylinder(Fmi2Slave):
         self.x = self.physics.initial_state()
         self._publish()
 
-    def _publish(self, h: float = 0.0):
+    def _publish(self, h: float = 0.0, tau_q: float = 0.0):
         pa, pb, y, v = (float(c) for c in self.x)
         self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
         self.F = self.physics.actuator_force(self.x)
-        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports())
+        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q))
 
-    def _ports(self):
-        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt)
-        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt)
+    def _ports(self, tau_q: float = 0.0):
+        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q)
+        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q)
         load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
         return qa, qb, load
 
     def advance(self, t, h):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
-        self.x = self.physics.step(self.x, h, *self._ports())
-        self._publish(h)
+        tau_q = evaluation_offset(self.t_Q, t, h)
+        self.x = self.physics.step(self.x, h, *self._ports(tau_q))
+        self._publish(h, tau_q)
 
     def internal_state(self):
         return [float(c) for c in self.x]

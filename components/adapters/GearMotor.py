@@ -1,7 +1,7 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
 from .base import HydroSlave as Fmi2Slave, Var
 from ..gear_motor import SPECS, GearMotor as Physics
-from ..interfaces import FlowPort, RotationalLoadPort
+from ..interfaces import FlowPort, RotationalLoadPort, evaluation_offset
 
 
 class GearMotor(Fmi2Slave):
@@ -14,6 +14,8 @@ class GearMotor(Fmi2Slave):
         Var("dQ_dp", "m3/(s.Pa)", "valve slope dQ_L/dP_L (0: plain exchange)"),
         Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
         Var("dQ_dt", "m3/s2", "rate of change of Q_L"),
+        Var("t_Q", "s", "time at which Q_L was evaluated (not connected, or at most the step start: at the step "
+                        "start)"),
         Var("T_L", "N.m", "load torque at omega_lin, positive opposing rotation"),
         Var("b_load", "N.m.s/rad", "load damping dT/domega"),
         Var("J_load", "kg.m2", "load inertia turning with the shaft", 0.0, 0.0),
@@ -38,7 +40,7 @@ class GearMotor(Fmi2Slave):
     def advance(self, t, h):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
-        q = FlowPort(self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt)
+        q = FlowPort(self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt, evaluation_offset(self.t_Q, t, h))
         load = RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
         self.x = self.physics.step(self.x, h, q, load)
         self._publish()

@@ -28,14 +28,16 @@ class ProportionalValve(Fmi2Slave):
         Var("dQA_dt", "m3/s2", "rate of change of Q_A from the spool motion"),
         Var("dQB_dt", "m3/s2", "rate of change of Q_B from the spool motion"),
         Var("Q_L", "m3/s", "load flow (Q_A - Q_B)/2, eq. 2.7"),
+        Var("t_Q", "s", "time at which Q_A and Q_B were evaluated (end of the valve's last step)"),
     )
 
     def build(self, params):
         self.physics = ProportionalPressureValve(params)
         self.spool = (0.0, 0.0)
-        self._publish()
+        self._publish(self.fmu_time)
 
-    def _publish(self):
+    def _publish(self, t_q):
+        self.t_Q = t_q
         x_s, v_s = self.spool
         f = self.physics.flows(x_s, self.p_A, self.p_B)
         self.x_s, self.v_s = x_s, v_s
@@ -47,7 +49,7 @@ class ProportionalValve(Fmi2Slave):
 
     def advance(self, t, h):
         self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt)
-        self._publish()
+        self._publish(t + h)
 
     def internal_state(self):
         return list(self.spool)

@@ -18,21 +18,23 @@ class Servovalve(Fmi2Slave):
         Var("dQ_dp", "m3/(s.Pa)", "slope dQ_L/dP_L (interface Jacobian)"),
         Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
         Var("dQ_dt", "m3/s2", "rate of change of Q_L from the spool motion"),
+        Var("t_Q", "s", "time at which Q_L was evaluated (end of the valve's last step)"),
     )
 
     def build(self, params):
         self.physics = Physics(params)
         self.spool = params.initial_spool
-        self._publish()
+        self._publish(self.fmu_time)
 
-    def _publish(self):
+    def _publish(self, t_q):
+        self.t_Q = t_q
         port = self.physics.port(self.spool, self.u, self.p_L)
         self.x_v = self.spool
         self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt = port.q, port.dq_dp, port.p_lin, port.dq_dt
 
     def advance(self, t, h):
         self.spool = self.physics.spool_step(self.spool, self.u, h)
-        self._publish()
+        self._publish(t + h)
 
     def internal_state(self):
         return [self.spool]
