@@ -50,6 +50,8 @@ def component_parameters(resolved: ResolvedScenario, instance: str) -> Parameter
 class ReferenceResult:
     signals: np.ndarray
     nfev: int = 0
+    #: time at which a ``limits`` bound was exceeded and the run stopped (rows after it are NaN), else None
+    stopped_at: float | None = None
 
 
 class _Base:
@@ -120,8 +122,13 @@ class _Base:
         n = int(math.ceil((e.stop_time - e.start_time) / dt - 1e-9))
         return np.minimum(e.start_time + dt * np.arange(n + 1), e.stop_time)
 
-    def simulate(self, rtol: float = 1e-9, method: str = "Radau") -> ReferenceResult:
-        """Integrate from start to stop time; record ``experiment.outputs`` on the output grid."""
+    def simulate(self, rtol: float = 1e-9, method: str = "Radau",
+                 limits: dict[str, float] | None = None) -> ReferenceResult:
+        """Integrate from start to stop time; record ``experiment.outputs`` on the output grid.
+
+        ``limits`` (``{"instance.output": bound}``): stop once a recorded ``|signal|`` exceeds its bound,
+        so a study of an unstable loop does not pay for integrating its blow-up.
+        """
         grid = self._record_grid()
         pts = self.breakpoints()
         samples = set(self.breakpoints_samples())
@@ -160,11 +167,16 @@ class _Base:
                     rec[r][gi + j] = vals[r]
             gi += t_rec.size
             x = sol.y[:, -1]
+            if limits and any(np.nanmax(np.abs(rec[k][:gi])) > bound for k, bound in limits.items()):
+                return ReferenceResult(self._table(grid, rec), nfev, stopped_at=float(b))
+        return ReferenceResult(self._table(grid, rec), nfev)
+
+    def _table(self, grid: np.ndarray, rec: dict) -> np.ndarray:
         out = np.zeros(grid.size, dtype=[("time", "f8")] + [(r, "f8") for r in rec])
         out["time"] = grid
         for r, v in rec.items():
             out[r] = v
-        return ReferenceResult(out, nfev)
+        return out
 
     def breakpoints_samples(self) -> list[float]:
         if self.controller is None:
@@ -262,9 +274,10 @@ def reference_model(resolved: ResolvedScenario) -> _Base:
     return REFERENCES[name](resolved)
 
 
-def simulate_reference(resolved: ResolvedScenario, rtol: float = 1e-9) -> ReferenceResult:
-    """Monolithic Radau solution of a resolved scenario."""
-    return reference_model(resolved).simulate(rtol=rtol)
+def simulate_reference(resolved: ResolvedScenario, rtol: float = 1e-9,
+                       limits: dict[str, float] | None = None) -> ReferenceResult:
+    """Monolithic Radau solution of a resolved scenario (``limits``: see :meth:`_Base.simulate`)."""
+    return reference_model(resolved).simulate(rtol=rtol, limits=limits)
 
 
 def simulate_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:

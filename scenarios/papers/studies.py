@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..tools.sweep import parse_grid, run_sweep, summarize
+from .stability import GROWTH_LIMIT
 
 #: the root locus is a continuous, unsaturated analysis: sample at the plant step and open the amplifier limit
 CHO_KP = dict(scenario="force_p_control",
@@ -32,7 +33,41 @@ KIM_BASE = dict(reference=50.0, load_torque=5.0, load_on=1.0, load_off=1.5, stop
 CONTROLLERS = ("feedback_linearization", "taylor", "taylor_integral")
 
 
-def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True) -> str:
+def _linear_limits(g) -> tuple[float, float]:
+    """Stability limits of P control ``K g``: continuous root locus, and sampled with a zero-order hold."""
+    import control
+
+    ks = np.geomspace(1e-4, 1e3, 4000)
+    stable = [bool(np.all(np.real(control.feedback(k * g, 1).poles()) < 0)) for k in ks]
+    k_crit = float(ks[np.argmin(stable)]) if not all(stable) else math.inf
+    pd = control.c2d(control.ss(g), CHO_KP["base"]["controller.sample_time"], "zoh")
+    stable_d = [bool(np.max(np.abs(control.feedback(k * pd, 1).poles())) < 1) for k in ks]
+    return k_crit, float(ks[np.argmin(stable_d)]) if not all(stable_d) else math.inf
+
+
+def _sweep_limit(res) -> tuple[float, float]:
+    """Largest stable and smallest unstable K_p of the co-simulated grid (the rule of ``stability``)."""
+    bad = {r["settings"]["Kp"] for r in res.records if r["status"] != "ok"
+           or r["metrics"].get("tail_growth", 1.0) > GROWTH_LIMIT or r["metrics"].get("overshoot_pct", 0.0) > 100.0}
+    k_unstable = min(bad) if bad else math.inf
+    good = [r["settings"]["Kp"] for r in res.records if r["settings"]["Kp"] not in bad and r["settings"]["Kp"] < k_unstable]
+    return (max(good) if good else 0.0), k_unstable
+
+
+def cho_limits(k_stable: float, k_unstable: float, fmu_dir=None, ode: bool = True) -> dict[str, tuple[float, float]]:
+    """The co-simulated and the one-ODE stability limits, each bracketed to 1 % by bisection from the sweep's
+    bracket (the one-ODE search starts from the co-simulated limit widened by 25 %)."""
+    from .stability import boundary, cosim_unstable, ode_unstable
+
+    base = CHO_KP["base"]
+    out = {"co-simulation": boundary(lambda k: cosim_unstable(k, base, fmu_dir), k_stable, k_unstable)}
+    if ode:
+        lo, hi = out["co-simulation"]
+        out["one ODE"] = boundary(lambda k: ode_unstable(k, base), lo / 1.25, hi * 1.25)
+    return out
+
+
+def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True, ode: bool = True) -> str:
     import control
 
     from components.cho_linear import g_fu
@@ -42,47 +77,56 @@ def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True)
     res = run_sweep(CHO_KP["scenario"], points, out, workers, scheduler, fmu_dir, progress)
     g = g_fu(linear_model())
     g0 = float(control.dcgain(g))
-    ks = np.geomspace(1e-4, 1e3, 4000)
-    stable = [bool(np.all(np.real(control.feedback(k * g, 1).poles()) < 0)) for k in ks]
-    k_crit = float(ks[np.argmin(stable)]) if not all(stable) else math.inf
+    k_crit, k_crit_d = _linear_limits(g)
+    k_stable, k_sim = _sweep_limit(res)
+    limits = cho_limits(k_stable, k_sim, fmu_dir, ode) if math.isfinite(k_sim) and k_stable > 0 else {}
     ok = sorted((r for r in res.records if r["status"] == "ok"), key=lambda r: r["settings"]["Kp"])
-    # unstable: the force oscillation still grows at the end of the run, or the FMUs stop on non-finite values
-    # (or it swings into a limit cycle bounded by the end stops: overshoot beyond 100 %)
-    sim_unstable = [r["settings"]["Kp"] for r in ok if r["metrics"].get("tail_growth", 1.0) > 1.05
-                    or r["metrics"].get("overshoot_pct", 0.0) > 100.0]
-    sim_unstable += [r["settings"]["Kp"] for r in res.records if r["status"] != "ok"]
-    pd = control.c2d(control.ss(g), CHO_KP["base"]["controller.sample_time"], "zoh")
-    stable_d = [bool(np.max(np.abs(control.feedback(k * pd, 1).poles())) < 1) for k in ks]
-    k_crit_d = float(ks[np.argmin(stable_d)]) if not all(stable_d) else math.inf
-    k_sim = min(sim_unstable) if sim_unstable else math.inf
+    text = _cho_study_text(ok, g, g0, k_crit, k_crit_d, limits)
+    (Path(out) / "study.md").write_text(text)
+    (Path(out) / "limits.json").write_text(json.dumps(dict(root_locus=k_crit, sampled_linear=k_crit_d,
+                                                           **{k.replace(" ", "_").replace("-", "_"): v
+                                                              for k, v in limits.items()}), indent=2))
+    _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d)
+    found = "; ".join(f"{name} {lo:.4g}-{hi:.4g} V/N" for name, (lo, hi) in limits.items())
+    return summarize(res, "grid") + "\n" + (f"stability limit: continuous root locus {k_crit:.4g} V/N, sampled "
+                                            f"linear {k_crit_d:.4g} V/N" + (f", {found}" if found else ""))
+
+
+def _cho_study_text(ok, g, g0, k_crit, k_crit_d, limits) -> str:
+    import control
+
     rows = ["| K_p V/N | e_ss simulated | e_ss linear 1/(1+K G0) | overshoot % | growth at end | root locus stable |",
             "|---|---|---|---|---|---|"]
     for r in ok:
         k = r["settings"]["Kp"]
         if "steady_state_error" not in r["metrics"]:
             continue
-        lin = 1 / (1 + k * g0)
         st = bool(np.all(np.real(control.feedback(k * g, 1).poles()) < 0))
-        rows.append(f"| {k:.3g} | {r['metrics']['steady_state_error']:.4f} | {lin:.4f} | "
+        rows.append(f"| {k:.3g} | {r['metrics']['steady_state_error']:.4f} | {1 / (1 + k * g0):.4f} | "
                     f"{r['metrics']['overshoot_pct']:.1f} | {r['metrics']['tail_growth']:.3g} | {st} |")
-    text = "\n".join([
-        "# Cho P force loop: K_p sweep by co-simulation vs the root locus", "",
-        f"Linear model: stability limit K_p = {k_crit:.4g} V/N (continuous root locus crosses the imaginary axis), "
-        f"{k_crit_d:.4g} V/N for the loop sampled at 0.1 ms with zero-order hold (G_fu discretised). Simulation "
-        f"(controller sampled at the 0.1 ms plant step, no amplifier limit): first K_p of the grid whose force "
-        f"oscillation grows at the end of the run or swings beyond 100 % overshoot into the end stops, or whose FMUs "
-        f"stop: {k_sim:.4g} V/N. The instability sits at the 2.3 kHz hydraulic mode, where the 0.1 ms sampled "
-        "controller adds most of its phase lag (hence the sampled linear limit far below the continuous one), and "
-        "where the co-simulation's exchange costs further margin: inside one Jacobi sweep the cylinder receives "
-        "the valve's response to a new command one communication step later than in one ODE (the flow-rate "
-        "term compensates that only to first order), about 80 deg at 2.3 kHz and 0.1 ms. The co-simulated loop "
-        "therefore loses stability below the sampled linear limit. At the thesis's gains (K_p <= 11.7e-3 V/N, "
-        "140 times lower) none of this matters.", "",
+    table = ["| analysis | stability limit K_p [V/N] |", "|---|---|",
+             f"| continuous root locus of G_fu | {k_crit:.4g} |",
+             f"| G_fu sampled at 0.1 ms with zero-order hold (linear) | {k_crit_d:.4g} |"]
+    for name, (lo, hi) in limits.items():
+        what = ("same nonlinear equations as one ODE, controller sampled at 0.1 ms (Radau between samples)"
+                if name == "one ODE" else "FMU co-simulation at 0.1 ms")
+        table.append(f"| {what} | {lo:.4g} - {hi:.4g} |")
+    agree = ""
+    if "one ODE" in limits and "co-simulation" in limits:
+        c, o = (math.sqrt(a * b) for a, b in (limits["co-simulation"], limits["one ODE"]))
+        agree = (f" The co-simulated limit is {100 * (c / o - 1):+.1f} % from the one-ODE loop's: the valve steps "
+                 "before the cylinder and hands over its flow with the time it was evaluated at, so the cylinder "
+                 "gets the valve's response to the same step's command and the exchange adds no delay.")
+    return "\n".join([
+        "# Cho P force loop: K_p sweep by co-simulation vs the root locus and the one-ODE loop", "",
+        "Controller sampled at the 0.1 ms plant step, no amplifier limit, reference 200 N. A run is unstable if "
+        "its force stops being finite, exceeds 20 times the reference, swings beyond 100 % overshoot into the end "
+        "stops, or its oscillation still grows at the end (last tenth over the tenth before it > 1.05). The limits "
+        "of the two simulations are bracketed by bisection to 1 %.", ""] + table + ["",
+        "The instability sits at the 2.3 kHz hydraulic mode, where the 0.1 ms sampled controller adds most of its "
+        "phase lag (hence the sampled limits far below the continuous one)." + agree + " At the thesis's gains "
+        "(K_p <= 11.7e-3 V/N, some 300 times lower) none of this matters.", "",
         f"Steady-state error predicted as 1/(1 + K_p G_fu(0)), G_fu(0) = {g0:.4g} N/V.", ""] + rows + [""])
-    (Path(out) / "study.md").write_text(text)
-    _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d)
-    return summarize(res, "grid") + "\n" + (f"stability limit: continuous root locus {k_crit:.4g} V/N, sampled "
-                                            f"linear {k_crit_d:.4g} V/N, co-simulation {k_sim:.4g} V/N")
 
 
 def _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d):
