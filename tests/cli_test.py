@@ -25,6 +25,18 @@ def test_list_shows_every_scenario_with_settings():
     assert "controller = feedback_linearization" in out.stdout
 
 
+def test_every_setting_has_its_own_description():
+    """No parameter repeats its scenario's title where its own description belongs (list printed that for
+    position_step and position_sine), and no two settings of a scenario share one."""
+    from scenarios.catalogue import load_scenario, scenario_names, settable
+
+    for name in scenario_names():
+        sc = load_scenario(name)
+        descriptions = [d for _, _, _, d in settable(sc)]
+        assert sc.description not in descriptions, name
+        assert len(set(descriptions)) == len(descriptions), name
+
+
 @pytest.mark.parametrize("args", [["--help"], ["list", "--help"], ["run", "--help"], ["bench", "--help"]])
 def test_help_everywhere(args):
     out = cli(*args)
