@@ -44,6 +44,8 @@ HERE = Path(__file__).resolve().parent
 EXPERIMENT_DIR = HERE / "experiments"
 SYSTEM_DIR = HERE / "systems"
 EXPERIMENT_KEYS = ("stop_time", "step_size", "output_interval")
+#: in the ``outputs`` setting: record every output of every instance and every input that is driven
+ALL_OUTPUTS = "all"
 #: ``order`` setting: the experiment file's groups, or one Jacobi group (how other masters step the FMUs)
 ORDERS = ("experiment", "jacobi")
 
@@ -106,6 +108,9 @@ def parse_value(key: str, text: Any) -> Any:
         return float(text)
     if key in ("coupling", "order"):
         return str(text)
+    if key == "outputs":
+        items = text.split(",") if isinstance(text, str) else list(text)
+        return [str(i).strip() for i in items if str(i).strip()]
     try:
         v = float(text)
     except ValueError:
@@ -131,6 +136,7 @@ def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
     rows += [("stop_time", f"{e.stop_time:g}", "s", "end of the run"),
              ("step_size", f"{e.step_size:g}", "s", "plant communication step"),
              ("coupling", "interface_jacobian", "", "interface_jacobian | zoh"),
+             ("outputs", "", "", "extra variables to record: instance.variable,... or all"),
              ("order", "experiment", "", "experiment (valves before what they feed) | jacobi (every component in "
                                          "one group, as libcosim and FMPy's SSP runner step them)")]
     for name, h in e.steps.items():
@@ -161,6 +167,12 @@ def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = No
             setattr(e, key, value)
         elif key == "coupling":
             coupling = value
+        elif key == "outputs":
+            for ref in value:
+                if ref != ALL_OUTPUTS and (ref.count(".") != 1 or ref.split(".")[0] not in comp_names):
+                    raise ScenarioError(f"outputs: {ref!r} is not instance.variable (instances: "
+                                        f"{', '.join(comp_names)}) or {ALL_OUTPUTS!r}")
+            e.outputs = e.outputs + [ref for ref in value if ref not in e.outputs]
         elif key == "order":
             if value not in ORDERS:
                 raise ScenarioError(f"order={value!r}: valid: {', '.join(ORDERS)}")
@@ -175,7 +187,8 @@ def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = No
             else:
                 fmu_params.setdefault(inst, {})[var] = value
         else:
-            valid = sorted(values) + list(EXPERIMENT_KEYS) + ["coupling", "order", "<instance>.<parameter>"]
+            valid = sorted(values) + list(EXPERIMENT_KEYS) + ["coupling", "order", "outputs",
+                                                              "<instance>.<parameter>"]
             raise ScenarioError(f"unknown setting {key!r}; valid: {', '.join(valid)}")
     for p in scenario.parameters.values():
         for target in p.targets:

@@ -208,6 +208,22 @@ class InstancePool:
 POOL = InstancePool()
 
 
+def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: dict, driven: set[str] = frozenset()
+                   ) -> list[str]:
+    """``outputs`` with ``"all"`` replaced by every output of every instance and every input that a
+    connection or a signal (``driven``) drives, in the system's order; duplicates dropped."""
+    if "all" not in outputs:
+        return list(dict.fromkeys(outputs))
+    connected = {c.dst for c in system.connections} | set(driven)
+    every = []
+    for comp in system.components:
+        for v in descriptions[comp.name].modelVariables:
+            ref = f"{comp.name}.{v.name}"
+            if v.causality == "output" or (v.causality == "input" and ref in connected):
+                every.append(ref)
+    return list(dict.fromkeys([o for o in outputs if o != "all"] + every))
+
+
 def _split(ref: str) -> tuple[str, str]:
     if "." not in ref:
         raise ScenarioError(f"{ref!r} is not of the form instance.variable")
@@ -353,7 +369,8 @@ class Master:
             k = hi / h
             inst.k = int(round(k)) if abs(k - round(k)) < 1e-6 * max(1.0, k) and round(k) >= 1 else 1
         # recording: outputs by their slot, a connected input by the output that drives it
-        self.record = list(e.outputs)
+        self.record = expand_outputs(e.outputs, self.system, {n: i.file.md for n, i in self.instances.items()},
+                                     set(self.signal_fns))
         for ref in self.record:
             if ref not in self.slot:
                 i, v = _split(ref)

@@ -95,12 +95,16 @@ def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=N
     return _add_derived(resolved, result)
 
 
-def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, **overrides: Any) -> CosimResult:
+def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, outputs: list[str] | None = None,
+        **overrides: Any) -> CosimResult:
     """Run scenario ``name`` with overrides (named parameters, ``stop_time``, ``step_size`` ...).
 
-    Dotted keys (``controller.kp``) can be passed as ``**{"controller.kp": 1e-3}``.
+    Dotted keys (``controller.kp``) can be passed as ``**{"controller.kp": 1e-3}``.  ``outputs`` adds
+    variables to record (``["cylinder.p_A", "valve.v_s"]``, or ``["all"]``: every output and driven input).
     Returns a :class:`~scenarios.master.CosimResult`; check ``result.error``.
     """
+    if outputs:
+        overrides = dict(overrides, outputs=list(outputs))
     resolved = resolve_scenario(name, overrides)
     bar = Progress(name) if progress else None
     return simulate(resolved, fmu_dir, bar)

@@ -80,3 +80,37 @@ def test_fmu_error_mid_run_exit_1_and_partial_csv(fmu_dir, tmp_path):
     assert out.returncode == 1
     assert "cylinder" in out.stderr and "bulk_modulus = 0 Pa" in out.stderr and "Traceback" not in out.stderr
     assert (tmp_path / "force_step.csv").exists()
+
+
+def test_output_records_any_variable(fmu_dir, tmp_path):
+    """--output adds chamber pressures, spool velocity or an input; 'all' records every output and every
+    driven input; an unknown variable is a one-line error naming the valid ones."""
+    out = cli("run", "force_step", "--set", "stop_time=0.005", "--output", "cylinder.p_A", "--output",
+              "valve.v_s", "--output", "valve.p_A", "--fmus", str(fmu_dir), "--out", str(tmp_path), "--quiet")
+    assert out.returncode == 0, out.stderr
+    header = (tmp_path / "force_step.csv").read_text().splitlines()[0].split(",")
+    assert {"cylinder.p_A", "valve.v_s", "valve.p_A"} <= set(header)
+    import numpy as np
+    data = np.genfromtxt(tmp_path / "force_step.csv", delimiter=",", names=True)
+    assert np.array_equal(data["valvep_A"], data["cylinderp_A"])     # the input is its driver's value
+    out = cli("run", "velocity_step", "--set", "stop_time=0.005", "--output", "all", "--fmus", str(fmu_dir),
+              "--out", str(tmp_path), "--quiet")
+    assert out.returncode == 0, out.stderr
+    header = set((tmp_path / "velocity_step.csv").read_text().splitlines()[0].split(","))
+    assert {"servovalve.t_Q", "motor.t_Q", "controller.z1_hat", "load.omega", "motor.theta"} <= header
+    out = cli("run", "force_step", "--output", "cylinder.nope", "--fmus", str(fmu_dir), "--out", str(tmp_path))
+    assert out.returncode == 2 and "cylinder.nope" not in out.stdout and "valid: F" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_output_in_python_and_sweep(fmu_dir, tmp_path):
+    from scenarios import run
+    from scenarios.tools.sweep import run_sweep
+
+    r = run("force_step", fmu_dir=fmu_dir, outputs=["valve.dpA_dt"], stop_time=0.005)
+    assert r.ok and "valve.dpA_dt" in r.signals.dtype.names
+    res = run_sweep("force_step", [dict(stop_time=0.003, outputs="cylinder.v_lin")], tmp_path, workers=1,
+                    fmu_dir=fmu_dir, progress=False)
+    rec = res.records[0]
+    assert rec["status"] == "ok"
+    assert "cylinder.v_lin" in (tmp_path / "runs" / f"{rec['id']}.csv").read_text().splitlines()[0]

@@ -39,8 +39,15 @@ def cmd_list(args) -> int:
     return 0
 
 
+def _with_outputs(overrides: dict, args) -> dict:
+    """``--output`` (repeatable, ``all``) as the ``outputs`` setting."""
+    if getattr(args, "output", None):
+        return dict(overrides, outputs=",".join(args.output))
+    return overrides
+
+
 def cmd_run(args) -> int:
-    overrides = _parse_sets(args.set)
+    overrides = _with_outputs(_parse_sets(args.set), args)
     out = _writable(args.out)
     result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet)
     if result.error:
@@ -123,7 +130,7 @@ def cmd_calibrate(args) -> int:
 def cmd_export(args) -> int:
     from .interop import export_ssp
 
-    overrides = _parse_sets(args.set)
+    overrides = _with_outputs(_parse_sets(args.set), args)
     if args.container:
         from .container import export_container
         path = export_container(args.name, _writable(args.out), overrides, Path(args.fmus))
@@ -149,7 +156,7 @@ def cmd_sweep(args) -> int:
         return 0
     if not args.name:
         raise ScenarioError("sweep needs a scenario name or --study")
-    base = _parse_sets(args.set)
+    base = _with_outputs(_parse_sets(args.set), args)
     if args.grid and args.sample:
         raise ScenarioError("use --grid or --sample, not both")
     if args.grid:
@@ -201,6 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Run a scenario; write DIR/NAME.csv (time first, SI units; units in "
                                     "NAME.meta.json) and DIR/NAME.png.")
     pr.add_argument("name", help="scenario name (see: python -m scenarios list)")
+    pr.add_argument("--output", action="append", metavar="INSTANCE.VARIABLE",
+                    help="also record this variable (repeatable; 'all': every output and driven input)")
     pr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="named parameter, stop_time, step_size, coupling, instance.step or instance.parameter")
     _io(pr)
@@ -230,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "bindings (overrides applied) and a SignalSource FMU per input signal. With "
                                     "--container: DIR/NAME.fmu, one FMU holding the whole scenario.")
     pe.add_argument("name", help="scenario name")
+    pe.add_argument("--output", action="append", metavar="INSTANCE.VARIABLE",
+                    help="also record this variable (repeatable; 'all': every output and driven input)")
     pe.add_argument("--set", action="append", metavar="KEY=VALUE", help="as for run")
     _io(pe, quiet=False)
     pe.add_argument("--container", action="store_true", help="one container FMU instead of an .ssp")
@@ -241,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "(--scheduler ADDRESS). Every run is written as it completes; re-running skips "
                                     "finished runs. --study cho_kp | kim_robustness runs a shipped design study.")
     ps.add_argument("name", nargs="?", help="scenario name")
+    ps.add_argument("--output", action="append", metavar="INSTANCE.VARIABLE",
+                    help="also record this variable (repeatable; 'all': every output and driven input)")
     ps.add_argument("--grid", action="append", metavar="KEY=START:STOP:COUNT[:log]")
     ps.add_argument("--sample", action="append", metavar="KEY=DIST")
     ps.add_argument("--runs", type=int, help="number of samples (per controller for kim_robustness)")

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ..catalogue import resolve_scenario
+from ..master import expand_outputs
 from .interop import exported_structure
 from ..model import ScenarioError
 
@@ -60,6 +61,7 @@ def export_container(name: str, out: Path, overrides: dict[str, Any] | None = No
     md.modelVariables.append(ModelVariable(name="time", type="Real", causality="independent",
                                            variability="continuous", description="simulation time"))
     mappings: dict = {}
+    e.outputs = expand_outputs(e.outputs, structure, mds)
     for ref in e.outputs + [h for h in e.headline if h not in e.outputs]:
         inst, v = ref.split(".", 1)
         src = var(inst, v)

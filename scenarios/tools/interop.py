@@ -23,6 +23,7 @@ from components.sources import KINDS
 
 from ..catalogue import ResolvedScenario, resolve_scenario
 from ..model import ComponentSpec, Connection, ScenarioError, SystemStructure
+from ..master import expand_outputs
 from ..ssp import write_ssd
 
 
@@ -57,13 +58,17 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
     # declare only the connected inputs and outputs: FMPy's simulate_ssp drives every declared input and
     # mis-assigns values to unconnected ones (seen: load.T_ext received load.omega)
     used = {ref for c in structure.connections for ref in (c.src, c.dst)}
-    used |= set(resolved.experiment.outputs) | set(resolved.experiment.headline)   # outputs to record
-    connectors = {}
+    mds = {}
     for comp in structure.components:
         path = fmu_dir / f"{comp.fmu}.fmu"
         if not path.exists():
             raise ScenarioError(f"missing FMU {path}; build it with: python build_fmus.py")
-        md = read_model_description(str(path))
+        mds[comp.name] = read_model_description(str(path))
+    resolved.experiment.outputs = expand_outputs(resolved.experiment.outputs, structure, mds)
+    used |= set(resolved.experiment.outputs) | set(resolved.experiment.headline)   # outputs to record
+    connectors = {}
+    for comp in structure.components:
+        md = mds[comp.name]
         connectors[comp.name] = {v.name: (v.causality, v.unit or "") for v in md.modelVariables
                                  if (v.causality == "output" or (v.causality == "input" and
                                                                  any(c.dst == f"{comp.name}.{v.name}"
