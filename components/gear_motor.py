@@ -108,6 +108,7 @@ class GearMotor:
         c0, c1, pr2, e = self.c0, self.c1, self.pr * self.pr, 0.5 * (self.n - 1.0)
         qs, qt = q.dq_dp, q.dq_dt
         q0 = q.q - qs * q.p_lin - qt * q.tau_lin       # FlowPort.flow(p, tau) = q0 + qs p + qt tau
+        sigma, ko, kt, po, ptr2 = q.sigma, q.k - q.dk_dt * q.tau_lin, q.dk_dt, q.p_o, q.p_tr * q.p_tr
         bl = load.damping
         t0 = load.torque - bl * load.omega_lin
         tanh = math.tanh
@@ -117,7 +118,12 @@ class GearMotor:
             friction = w * (b0 + b1 * aw + b2 * w * w) + (tc * tanh(w / ws) if tc else 0.0)
             leak = (c0 + c1 * aw) * p * (p * p + pr2) ** e
             dw = (dm * p - friction - t0 - bl * w) / jt
-            dp = kp * (q0 + qs * p + qt * tau - dm * w - leak)
+            if sigma:                                  # orifice form of the supply (FlowPort.flow)
+                drop = po - sigma * p
+                supply = (ko + kt * tau) * drop * (drop * drop + ptr2) ** -0.25
+            else:
+                supply = q0 + qs * p + qt * tau
+            dp = kp * (supply - dm * w - leak)
             return dw, dp
 
         return f
@@ -132,7 +138,10 @@ class GearMotor:
         w, p = x[0], x[1]
         _, dleak = self.leakage(w, p)
         j = self.jm + load.inertia
-        pressure_pole = self.kp * (abs(q.dq_dp) + dleak)
+        slope = abs(q.dq_dp)
+        if q.sigma:                   # the orifice law's steepest slope, at zero drop: |k| / sqrt(p_tr)
+            slope = max(slope, (abs(q.k) + abs(q.dk_dt) * 1e-3) / math.sqrt(q.p_tr))
+        pressure_pole = self.kp * (slope + dleak)
         speed_pole = abs(self.friction_slope(w) + load.damping) / j
         hydraulic_mode = math.sqrt(self.kp * self.dm * self.dm / j)
         return pressure_pole + speed_pole + hydraulic_mode

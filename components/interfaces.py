@@ -47,9 +47,22 @@ class FlowPort:
     p_lin: float = 0.0   #: pressure at which ``q`` was evaluated [Pa]
     dq_dt: float = 0.0   #: rate of change of ``q`` [m^3/s^2]
     tau_lin: float = 0.0  #: when ``q`` was evaluated, from the start of the receiver's step [s]
+    #: orifice form, exact for a metering edge at any receiving pressure: with ``sigma`` = +-1,
+    #: ``Q(p, tau) = (k + dk/dt (tau - tau_lin)) g(p_o - sigma p)`` with the orifice law ``g`` of
+    #: :func:`components.hydraulics.orifice_flow` and its transition pressure ``p_tr``; ``sigma = 0``
+    #: (a host that connects only the linear fields): the linear form above.
+    k: float = 0.0       #: orifice coefficient, signed with the flow direction [m^3/(s*sqrt(Pa))]
+    dk_dt: float = 0.0   #: its rate from the spool motion [m^3/(s^2*sqrt(Pa))]
+    p_o: float = 0.0     #: pressure drop across the edge at p = 0 [Pa]
+    sigma: float = 0.0   #: sign of p in the drop; 0: linear form
+    p_tr: float = 1.0    #: laminar/turbulent transition pressure of ``g`` [Pa]
 
     def flow(self, p: float, tau: float) -> float:
-        """``Q(p, tau) = q + dq/dp (p - p_lin) + dq/dt (tau - tau_lin)``, ``tau`` from the step start."""
+        """Flow at receiving pressure ``p``, ``tau`` from the start of the receiver's step: the orifice form if
+        ``sigma`` is set, else ``q + dq/dp (p - p_lin) + dq/dt (tau - tau_lin)``."""
+        if self.sigma:
+            dp = self.p_o - self.sigma * p
+            return (self.k + self.dk_dt * (tau - self.tau_lin)) * dp * (dp * dp + self.p_tr * self.p_tr) ** -0.25
         return self.q + self.dq_dp * (p - self.p_lin) + self.dq_dt * (tau - self.tau_lin)
 
 

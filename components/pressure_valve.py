@@ -144,7 +144,7 @@ class ProportionalPressureValve:
     def _discretisation(self, h: float):
         """Exact discretisation of the spool for step ``h`` with a driving force linear in time.
 
-        The spool is linear; over a step its force is ``f0 + f1*tau`` (command held, chamber pressures
+        The spool is linear; over a step its force is ``f0 + f1*tau`` (command and chamber pressures
         extrapolated with their rates), so ``x(t+h) = Phi x + Gamma0 f0 + Gamma1 f1`` is exact and stays
         stable and accurate for the stiff spool pole (about -1e5 1/s) at any ``h``.
         """
@@ -164,11 +164,12 @@ class ProportionalPressureValve:
         return hit
 
     def spool_step(self, x: tuple[float, float], v_i: float, p_a: float, p_b: float, h: float,
-                   dp_a_dt: float = 0.0, dp_b_dt: float = 0.0) -> tuple[float, float]:
-        """Advance the spool state by ``h``: command held, pressures ``p + dp/dt * tau`` (exact)."""
+                   dp_a_dt: float = 0.0, dp_b_dt: float = 0.0, dv_i_dt: float = 0.0) -> tuple[float, float]:
+        """Advance the spool state by ``h`` with command ``v_i + dv_i/dt tau`` and pressures ``p + dp/dt tau``:
+        the force of eq. (2.12) is then linear in ``tau`` and the step exact."""
         (p11, p12, p21, p22), (g1, g2), (r1, r2) = self._discretisation(h)
         f = self.spool_force(v_i, p_a, p_b)
-        df = -self.a_r * (dp_a_dt - dp_b_dt)
+        df = self.k_f * dv_i_dt - self.a_r * (dp_a_dt - dp_b_dt)
         x_s, v_s = x
         return (p11 * x_s + p12 * v_s + g1 * f + r1 * df,
                 p21 * x_s + p22 * v_s + g2 * f + r2 * df)

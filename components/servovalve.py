@@ -60,10 +60,10 @@ class Servovalve:
         """``x_v'`` of eq. (1) [A/s]."""
         return (self.kvc * u - x_v) / self.tau
 
-    def spool_step(self, x_v: float, u: float, h: float) -> float:
-        """Exact solution of eq. (1) over ``h`` with ``u`` held."""
+    def spool_step(self, x_v: float, u: float, h: float, du_dt: float = 0.0) -> float:
+        """Exact solution of eq. (1) over ``h`` with the command ``u + du/dt tau`` (held if ``du_dt = 0``)."""
         a = math.exp(-h / self.tau)
-        return a * x_v + (1.0 - a) * self.kvc * u
+        return a * x_v + (1.0 - a) * self.kvc * u + self.kvc * du_dt * (h - self.tau * (1.0 - a))
 
     def flow(self, x_v: float, p_l: float) -> tuple[float, float, float]:
         """Load flow ``Q_L`` [m^3/s] and its slopes dQ/dP_L, dQ/dx_v, eq. (2) generalised."""
@@ -76,4 +76,6 @@ class Servovalve:
     def port(self, x_v: float, u: float, p_l: float) -> FlowPort:
         """Linearised supply to the motor at spool ``x_v``, command ``u``, load pressure ``p_l``."""
         q, dq_dp, dq_dx = self.flow(x_v, p_l)
-        return FlowPort(q, dq_dp, p_l, dq_dx * self.spool_rate(x_v, u))
+        rate = self.spool_rate(x_v, u)
+        return FlowPort(q, dq_dp, p_l, dq_dx * rate, k=self.c * x_v, dk_dt=self.c * rate, p_o=self.dp0,
+                        sigma=1.0 if x_v >= 0.0 else -1.0, p_tr=self.p_tr)

@@ -62,9 +62,31 @@ def signal(kind: str, **a: float) -> Callable[[float], float]:
     raise ParameterError(f"unknown signal kind {kind!r}; valid: {', '.join(KINDS)}")
 
 
+def signal_rate(kind: str, **a: float) -> Callable[[float], float]:
+    """``df/dt`` from the right for a signal kind: what a receiver ramps its input with over a step that
+    starts at ``t`` (0 across steps and outside ramps, so a step on a step boundary is not anticipated)."""
+    if kind in ("constant", "step") or (kind == "step_or_sine" and a["frequency"] == 0.0):
+        return lambda t: 0.0
+    if kind == "ramp":
+        start, rate, stop = a["start"], a["rate"], a.get("stop", math.inf)
+        return lambda t: rate if start - TIME_TOLERANCE <= t < stop - TIME_TOLERANCE else 0.0
+    if kind in ("sine", "step_or_sine"):
+        amp, w = a["amplitude"], 2.0 * math.pi * a["frequency"]
+        phase = a.get("phase", 0.0) if kind == "sine" else 0.0
+        start = a.get("start", 0.0) if kind == "sine" else a.get("time", 0.0)
+        return lambda t: 0.0 if t < start - TIME_TOLERANCE else amp * w * math.cos(w * (t - start) + phase)
+    raise ParameterError(f"unknown signal kind {kind!r}; valid: {', '.join(KINDS)}")
+
+
 def from_parameters(params: ParameterSet) -> Callable[[float], float]:
     """The FMU's signal from its parameters."""
     k = params.kind
     if k != int(k):
         raise ParameterError(f"source.kind = {k:g} is not one of {', '.join(f'{i} {n}' for i, n in enumerate(KINDS))}")
     return signal(KINDS[int(k)], **{s.name: params[s.name] for s in SPECS if s.name != "kind"})
+
+
+def rate_from_parameters(params: ParameterSet) -> Callable[[float], float]:
+    """The FMU's signal rate (:func:`signal_rate`) from its parameters."""
+    from_parameters(params)                       # the same checks
+    return signal_rate(KINDS[int(params.kind)], **{s.name: params[s.name] for s in SPECS if s.name != "kind"})

@@ -34,10 +34,11 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2True, fmi2ValueReference)
 
 from .model import Experiment, ScenarioError, SystemStructure
-from .signals import make_signal
+from .signals import make_signal, make_signal_rate
 
 #: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
 JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "k_load", "b_load",
+                             "k_o", "dko_dt", "p_o", "sigma", "p_tr",
                              "dpA_dt", "dpB_dt"})
 COUPLINGS = ("interface_jacobian", "zoh")
 #: most communication steps one run may take (the papers' longest run, Kim & Chang's 2 s at 0.1 ms, takes
@@ -224,6 +225,15 @@ def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: di
     return list(dict.fromkeys([o for o in outputs if o != "all"] + every))
 
 
+def rate_companion(ref: str, variables: dict) -> str | None:
+    """``instance.dX_dt`` if the FMU has that input: the rate of input ``X`` over a step (the naming of
+    :mod:`components.interfaces`: ``v_i`` -> ``dvi_dt``, ``p_A`` -> ``dpA_dt``), else ``None``."""
+    inst, name = _split(ref)
+    rate = f"d{name.replace('_', '')}_dt"
+    v = variables.get(rate)
+    return f"{inst}.{rate}" if v is not None and v.causality == "input" else None
+
+
 def _split(ref: str) -> tuple[str, str]:
     if "." not in ref:
         raise ScenarioError(f"{ref!r} is not of the form instance.variable")
@@ -331,6 +341,13 @@ class Master:
             self.signal_fns[target] = fn
             self.slot[target] = len(self.slot)
             drivers[target] = fn
+        for target, sig in e.inputs.items():           # an input's rate companion follows its signal
+            companion = rate_companion(target, self._instance(_split(target)[0]).file.vars)
+            if companion and companion not in drivers and self.coupling != "zoh":
+                fn = make_signal_rate(sig)
+                self.signal_fns[companion] = fn
+                self.slot[companion] = len(self.slot)
+                drivers[companion] = fn
         for inst in self.instances.values():
             inst.inputs = [(k.split(".", 1)[1], d) for k, d in drivers.items() if k.startswith(inst.name + ".")]
             inst.outputs = [v.name for v in inst.file.md.modelVariables if v.causality == "output"]

@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from components.sources import signal as time_function
+from components.sources import signal as time_function, signal_rate
 
 from .model import ScenarioError, Signal
 
@@ -35,6 +35,16 @@ _REQUIRED = {
 
 def make_signal(signal: Signal) -> Callable[[float], float]:
     """Return ``f(t)`` for a signal, checking its arguments."""
+    return _make(signal, rate=False)
+
+
+def make_signal_rate(signal: Signal) -> Callable[[float], float]:
+    """Return ``df/dt`` from the right (``components.sources.signal_rate``; tables: the slope of the segment
+    that starts at or before ``t``), for an input's rate companion."""
+    return _make(signal, rate=True)
+
+
+def _make(signal: Signal, rate: bool) -> Callable[[float], float]:
     kind, a = signal.kind, dict(signal.args)
     if kind not in _REQUIRED:
         raise ScenarioError(f"unknown signal type {kind!r}; valid: {', '.join(_REQUIRED)}")
@@ -57,11 +67,18 @@ def make_signal(signal: Signal) -> Callable[[float], float]:
                  "ramp": ("start", "initial", "rate", "stop"),
                  "sine": ("amplitude", "frequency", "offset", "phase", "start"),
                  "step_or_sine": ("amplitude", "frequency", "time")}[kind]
-        return time_function(kind, **{k: num(k) for k in names if k in a})
+        return (signal_rate if rate else time_function)(kind, **{k: num(k) for k in names if k in a})
     times = np.asarray(a["times"], dtype=float)
     values = np.asarray(a["values"], dtype=float)
     if times.ndim != 1 or times.shape != values.shape or times.size < 1 or np.any(np.diff(times) < 0):
         raise ScenarioError("signal 'table' needs equally long times/values with non-decreasing times")
+    if rate:
+        slopes = np.append(np.diff(values) / np.where(np.diff(times) > 0, np.diff(times), np.inf), 0.0)
+
+        def table_rate(t: float) -> float:
+            i = int(np.searchsorted(times, t, side="right")) - 1
+            return float(slopes[i]) if 0 <= i < times.size else 0.0
+        return table_rate
     return lambda t: float(np.interp(t, times, values))
 
 

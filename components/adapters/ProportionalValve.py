@@ -15,6 +15,7 @@ class ProportionalValve(Fmi2Slave):
         Var("p_B", "Pa", "pressure of chamber B (cylinder side 2)"),
         Var("dpA_dt", "Pa/s", "rate of change of p_A (0: pressures held over the step)"),
         Var("dpB_dt", "Pa/s", "rate of change of p_B (0: pressures held over the step)"),
+        Var("dvi_dt", "V/s", "rate of change of v_i over the step (0: command held, as from a sampled controller)"),
     )
     OUTPUTS = (
         Var("x_s", "m", "spool position"),
@@ -48,7 +49,8 @@ class ProportionalValve(Fmi2Slave):
         self.Q_L = 0.5 * (f.q_a - f.q_b)
 
     def advance(self, t, h):
-        self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt)
+        self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt,
+                                             self.dvi_dt)
         self._publish(t + h)
 
     def internal_state(self):

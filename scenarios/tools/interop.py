@@ -43,7 +43,26 @@ def exported_structure(resolved: ResolvedScenario) -> SystemStructure:
         params.update({k: float(v) for k, v in sig.args.items()})
         comps.append(ComponentSpec(source_name(target), "SignalSource", params))
         conns.append(Connection(f"{source_name(target)}.y", target))
+        companion = _rate_input(resolved, target)
+        if companion and resolved.coupling != "zoh" and not any(c.dst == companion for c in conns):
+            conns.append(Connection(f"{source_name(target)}.dy_dt", companion))
     return SystemStructure(sysm.name, comps, conns, sysm.description)
+
+
+def _rate_input(resolved: ResolvedScenario, target: str) -> str | None:
+    """The target FMU's rate companion of an input (``master.rate_companion``), from its adapter's inputs."""
+    import importlib
+
+    from ..master import rate_companion
+
+    inst = target.split(".", 1)[0]
+    fmu = resolved.system.component(inst).fmu
+    cls = getattr(importlib.import_module(f"components.adapters.{fmu}"), fmu)
+    return rate_companion(target, {v.name: _Input() for v in cls.INPUTS})
+
+
+class _Input:
+    causality = "input"
 
 
 def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fmu_dir: Path | None = None) -> Path:
