@@ -13,8 +13,9 @@ from scenarios.catalogue import resolve_scenario, scenario_names
 from scenarios.reference import simulate_reference
 from scenarios.run import simulate
 
-#: accuracy targets: max error / range of each headline signal
-TOL_DEFAULT, TOL_TEN_TIMES = 1e-3, 1e-2
+#: accuracy targets: max error / range of each headline signal, against the monolithic Radau run (stricter
+#: than against the same co-simulation at 1e-5 s): 0.1 % at the papers' steps and at ten times them
+TOL_DEFAULT, TOL_TEN_TIMES = 1e-3, 1e-3
 
 
 def max_rel_errors(name, overrides, fmu_dir, ref_overrides=None):
@@ -34,6 +35,12 @@ FAST = [
     ("force_step", dict(stop_time=0.15)),
     ("velocity_step", dict(stop_time=0.6, controller="feedback_linearization", reference=150)),
 ]
+#: ten times the step, every case the target names: both Cho loops at the thesis gains, all three Kim
+#: controllers with and without the 10 N.m load pulse (R = 20 rad/s, load from 1 s to 1.5 s)
+TEN_TIMES = [("force_step", dict(stop_time=0.3)), ("force_sine", dict(stop_time=1.0))] + [
+    ("force_p_control", dict(Kp=kp, stop_time=0.3)) for kp in (1.7e-3, 2.7e-3, 11.7e-3)] + [
+    ("velocity_step", dict(controller=c, **load)) for c in ("feedback_linearization", "taylor", "taylor_integral")
+    for load in ({}, dict(reference=20.0, load_torque=10.0))]
 
 
 @pytest.mark.parametrize("name, base", FAST)
@@ -42,8 +49,8 @@ def test_default_step_within_0p1_percent(fmu_dir, name, base):
     assert max(errs.values()) <= TOL_DEFAULT, errs
 
 
-@pytest.mark.parametrize("name, base", FAST)
-def test_ten_times_larger_step_within_1_percent(fmu_dir, name, base):
+@pytest.mark.parametrize("name, base", TEN_TIMES)
+def test_ten_times_larger_step_within_0p1_percent(fmu_dir, name, base):
     h = resolve_scenario(name, base).experiment.step_size
     over = dict(base, step_size=10 * h, output_interval=10 * h)
     errs = max_rel_errors(name, over, fmu_dir, ref_overrides=dict(base, output_interval=10 * h))
@@ -95,8 +102,9 @@ def test_valve_first_removes_the_exchange_delay(fmu_dir):
 
 
 def test_no_step_size_diverges_velocity_system(fmu_dir):
-    """Exchange steps from 1e-5 to 1e-3 s: the whole speed transient within 1e-3 of its range of the
-    monolithic run, and the error falls with the step (second order: 100 times from 1e-3 to 1e-4 s)."""
+    """Exchange steps from 1e-5 to 1e-3 s: the whole speed transient within 1e-4 of its range of the
+    monolithic run (measured 1.4e-5 at 1e-3 s), and the error falls with the step (second order: 100 times
+    from 1e-3 to 1e-4 s)."""
     base = dict(stop_time=0.3, controller="feedback_linearization", reference=50, output_interval=1e-3)
     ref = simulate_reference(resolve_scenario("velocity_step", base)).signals
     errors = {}
@@ -105,7 +113,7 @@ def test_no_step_size_diverges_velocity_system(fmu_dir):
         assert r.ok, (h, r.error)
         b = np.interp(r.time, ref["time"], ref["motor.omega"])
         errors[h] = float(np.max(np.abs(r["motor.omega"] - b)) / np.ptp(ref["motor.omega"]))
-    assert max(errors.values()) < 1e-3, errors
+    assert max(errors.values()) < 1e-4, errors
     assert errors[1e-3] > 30 * errors[1e-4] > 30 * errors[1e-5], errors
 
 
@@ -121,7 +129,7 @@ def test_every_scenario_default_step(fmu_dir, name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ALL)
-def test_every_scenario_ten_times_step(fmu_dir, name):
+def test_every_scenario_ten_times_step_0p1_percent(fmu_dir, name):
     h = resolve_scenario(name, {}).experiment.step_size
     over = dict(step_size=10 * h, output_interval=10 * h)
     errs = max_rel_errors(name, over, fmu_dir, ref_overrides=dict(output_interval=10 * h))
@@ -130,13 +138,13 @@ def test_every_scenario_ten_times_step(fmu_dir, name):
 
 def test_force_system_follows_the_transient_at_large_steps(fmu_dir):
     """The FMUs integrate their stiff states themselves, so exchange steps of 2 and 5 ms (20 and 50 times the
-    paper's) stay stable and follow the whole transient: measured 0.77 % and 5.0 % of the range, bounded
-    here by 1 % and 6 %, and the error is second order in the step (ratio 6.25 for 2 -> 5 ms)."""
+    paper's) stay stable and follow the whole transient: measured 3.2e-4 and 1.9e-3 of the range, bounded
+    here by 1e-3 and 4e-3, and the error is second order in the step (ratio 6.25 for 2 -> 5 ms)."""
     errors = {}
     for h in (2e-3, 5e-3):
         r = simulate(resolve_scenario("force_step", dict(stop_time=0.4, step_size=h)), fmu_dir)
         assert r.ok, (h, r.error)
         ref = simulate_reference(resolve_scenario("force_step", dict(stop_time=0.4, output_interval=h))).signals
         errors[h] = max(float(np.max(np.abs(r[c] - ref[c])) / np.ptp(ref[c])) for c in ("cylinder.F", "cylinder.y"))
-    assert errors[2e-3] < 0.01 and errors[5e-3] < 0.06, errors
+    assert errors[2e-3] < 1e-3 and errors[5e-3] < 4e-3, errors
     assert 4.0 < errors[5e-3] / errors[2e-3] < 9.0, errors
