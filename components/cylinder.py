@@ -19,6 +19,20 @@ the thesis's reduced form (2.11): ``Q_L = A_p y' + V_c/(4 beta) P_L'``.
 
 End stops: a penalty spring-damper ``k_stop (y -+ stroke) + b_stop v`` acts
 beyond ``+-stroke``.
+
+Pressures are gauge pressures [Pa] (relative to the 101325 Pa atmosphere).
+
+Cavitation (a pressure floor that conserves mass).  The states are the *liquid
+pressures* ``p~_A, p~_B``: what the chamber pressure would be if the oil stayed
+liquid; the continuity equations above integrate them exactly.  The chamber
+pressure is ``p = P(p~)``, equal to ``p~`` above ``p_vap + w``, the vapour
+pressure ``p_vap`` for ``p~ <= p_vap - w``, and the C1 blend
+``p_vap + (p~ - p_vap + w)^2 / (4 w)`` in between.  Below the floor the deficit
+is a vapour cavity of volume ``V_cav = max(0, p_vap - p~) V / beta``: the
+volume the chamber has grown by without liquid to fill it; it must refill
+before the pressure rises again.  Every flow and force is evaluated at ``p``,
+so the orifice laws see a real pressure.  ``cavitation = 0`` switches the floor
+off (``p = p~``: pure liquid, pressures can fall below zero absolute).
 """
 from __future__ import annotations
 
@@ -44,8 +58,13 @@ SPECS: tuple[ParamSpec, ...] = (
     nonnegative("stroke", "m", "end stops at +-stroke"),
     positive("stop_stiffness", "N/m", "penalty stiffness of the end stops"),
     nonnegative("stop_damping", "N.s/m", "penalty damping of the end stops"),
-    anyreal("initial_pressure_a", "Pa", "p_A at t = 0"),
-    anyreal("initial_pressure_b", "Pa", "p_B at t = 0"),
+    anyreal("initial_pressure_a", "Pa", "p_A at t = 0 (gauge)"),
+    anyreal("initial_pressure_b", "Pa", "p_B at t = 0 (gauge)"),
+    ParamSpec("cavitation", "1", "1: chamber pressures floored at the vapour pressure (mass-conserving "
+                                 "cavity), 0: pure liquid", 0.0, 1.0),
+    ParamSpec("vapour_pressure", "Pa", "vapour / gas-release pressure of the oil (gauge; -101325 Pa is vacuum)",
+              -101325.0, 0.0),
+    positive("cavitation_width", "Pa", "pressure band of the blend from the liquid law to the floor"),
     anyreal("initial_position", "m", "y at t = 0"),
     positive("max_internal_step", "s", "largest internal integration sub-step"),
 )
@@ -81,10 +100,51 @@ class DoubleActingCylinder:
         self.ci = p.internal_leakage
         self.stroke, self.kst, self.bst = p.stroke, p.stop_stiffness, p.stop_damping
         self.h_max = p.max_internal_step
+        if p.cavitation not in (0.0, 1.0):
+            raise ParameterError(f"cylinder.cavitation = {p.cavitation:g} must be 0 (off) or 1 (on)")
+        self.cav = p.cavitation == 1.0
+        self.p_vap, self.w_cav = p.vapour_pressure, p.cavitation_width
+        for side, p0 in (("a", p.initial_pressure_a), ("b", p.initial_pressure_b)):
+            if self.cav and p0 <= self.p_vap:
+                raise ParameterError(f"cylinder.initial_pressure_{side} = {p0:g} Pa is at or below the vapour "
+                                     f"pressure {self.p_vap:g} Pa (gauge)")
 
     def initial_state(self) -> np.ndarray:
+        """``(p~_A, p~_B, y, v)`` at t = 0: the liquid pressures that give the initial chamber pressures."""
         p = self.params
-        return np.array([p.initial_pressure_a, p.initial_pressure_b, p.initial_position, 0.0])
+        return np.array([self.liquid_pressure(p.initial_pressure_a), self.liquid_pressure(p.initial_pressure_b),
+                         p.initial_position, 0.0])
+
+    # --- cavitation ----------------------------------------------------------
+    def chamber_pressure(self, p_liq: float) -> tuple[float, float]:
+        """Chamber pressure ``P(p~)`` [Pa] and its slope ``dP/dp~`` (module docstring)."""
+        if not self.cav:
+            return p_liq, 1.0
+        d, w = p_liq - self.p_vap, self.w_cav
+        if d >= w:
+            return p_liq, 1.0
+        if d <= -w:
+            return self.p_vap, 0.0
+        return self.p_vap + (d + w) * (d + w) / (4.0 * w), (d + w) / (2.0 * w)
+
+    def liquid_pressure(self, p: float) -> float:
+        """Inverse of :meth:`chamber_pressure` for ``p`` above the vapour pressure."""
+        d, w = p - self.p_vap, self.w_cav
+        if not self.cav or d >= w:
+            return p
+        return self.p_vap + 2.0 * math.sqrt(w * d) - w
+
+    def pressures(self, x) -> tuple[float, float]:
+        """Chamber pressures ``(p_A, p_B)`` [Pa] of state ``x``."""
+        return self.chamber_pressure(x[0])[0], self.chamber_pressure(x[1])[0]
+
+    def cavity_volumes(self, x) -> tuple[float, float]:
+        """Vapour cavity volumes ``(V_cav_A, V_cav_B)`` [m^3] of state ``x`` (0 while liquid)."""
+        if not self.cav:
+            return 0.0, 0.0
+        y = x[2]
+        va, vb = self.va0 + self.aa * y, self.vb0 - self.ab * y
+        return (max(0.0, self.p_vap - x[0]) * va / self.beta, max(0.0, self.p_vap - x[1]) * vb / self.beta)
 
     # --- forces --------------------------------------------------------------
     def friction(self, v: float) -> tuple[float, float]:
@@ -102,12 +162,14 @@ class DoubleActingCylinder:
 
     def actuator_force(self, x) -> float:
         """``F = A_A p_A - A_B p_B - F_c tanh(v/v_s)`` [N], Cho eq. (3.3)."""
-        return self.aa * x[0] - self.ab * x[1] - self.fc * math.tanh(x[3] / self.vs)
+        pa, pb = self.pressures(x)
+        return self.aa * pa - self.ab * pb - self.fc * math.tanh(x[3] / self.vs)
 
     # --- dynamics ------------------------------------------------------------
     def rhs(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
-        """Time derivative and Jacobian of ``(p_A, p_B, y, v, tau)``."""
-        pa, pb, y, v = x[0], x[1], x[2], x[3]
+        """Time derivative and Jacobian of ``(p~_A, p~_B, y, v, tau)``; flows and forces at ``P(p~)``."""
+        (pa, sa), (pb, sb) = self.chamber_pressure(x[0]), self.chamber_pressure(x[1])
+        y, v = x[2], x[3]
         va = self.va0 + self.aa * y
         vb = self.vb0 - self.ab * y
         ka, kb = self.beta / va, self.beta / vb
@@ -120,19 +182,19 @@ class DoubleActingCylinder:
         acc = (self.aa * pa - self.ab * pb - fr - load.force_at(y, v) - fst) / m
         f = np.array([dpa, dpb, v, acc, 1.0])
         j = np.zeros((5, 5))
-        j[0, 0] = ka * (qa.dq_dp - self.ci)
-        j[0, 1] = ka * self.ci
+        j[0, 0] = ka * (qa.slope(pa, tau) - self.ci) * sa
+        j[0, 1] = ka * self.ci * sb
         j[0, 2] = -dpa * self.aa / va
         j[0, 3] = -ka * self.aa
-        j[0, 4] = ka * qa.dq_dt
-        j[1, 0] = kb * self.ci
-        j[1, 1] = kb * (qb.dq_dp - self.ci)
+        j[0, 4] = ka * qa.rate(pa, tau)
+        j[1, 0] = kb * self.ci * sa
+        j[1, 1] = kb * (qb.slope(pb, tau) - self.ci) * sb
         j[1, 2] = dpb * self.ab / vb
         j[1, 3] = kb * self.ab
-        j[1, 4] = kb * qb.dq_dt
+        j[1, 4] = kb * qb.rate(pb, tau)
         j[2, 3] = 1.0
-        j[3, 0] = self.aa / m
-        j[3, 1] = -self.ab / m
+        j[3, 0] = self.aa / m * sa
+        j[3, 1] = -self.ab / m * sb
         j[3, 2] = -(load.stiffness + kst) / m
         j[3, 3] = -(dfr + load.damping + bst) / m
         return f, j
@@ -153,6 +215,6 @@ class DoubleActingCylinder:
         return z[:4].copy()
 
     def pressure_rates(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
-        """``(dp_A/dt, dp_B/dt)`` at state ``x`` with the port supplies (passed to the valve's spool)."""
+        """``(dp_A/dt, dp_B/dt)`` of the chamber pressures at state ``x`` (passed to the valve's spool)."""
         f, _ = self.rhs(x, tau, qa, qb, load)
-        return float(f[0]), float(f[1])
+        return float(f[0]) * self.chamber_pressure(x[0])[1], float(f[1]) * self.chamber_pressure(x[1])[1]

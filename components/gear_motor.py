@@ -108,7 +108,10 @@ class GearMotor:
         c0, c1, pr2, e = self.c0, self.c1, self.pr * self.pr, 0.5 * (self.n - 1.0)
         qs, qt = q.dq_dp, q.dq_dt
         q0 = q.q - qs * q.p_lin - qt * q.tau_lin       # FlowPort.flow(p, tau) = q0 + qs p + qt tau
-        sigma, ko, kt, po, ptr2 = q.sigma, q.k - q.dk_dt * q.tau_lin, q.dk_dt, q.p_o, q.p_tr * q.p_tr
+        orifice = q.orifice
+        ks0, ksr, ps = q.k_s - q.dks_dt * q.tau_lin, q.dks_dt, q.p_s
+        kt0, ktr, pt = q.k_t - q.dkt_dt * q.tau_lin, q.dkt_dt, q.p_t
+        ptr2 = q.p_tr * q.p_tr
         bl = load.damping
         t0 = load.torque - bl * load.omega_lin
         tanh = math.tanh
@@ -118,9 +121,15 @@ class GearMotor:
             friction = w * (b0 + b1 * aw + b2 * w * w) + (tc * tanh(w / ws) if tc else 0.0)
             leak = (c0 + c1 * aw) * p * (p * p + pr2) ** e
             dw = (dm * p - friction - t0 - bl * w) / jt
-            if sigma:                                  # orifice form of the supply (FlowPort.flow)
-                drop = po - sigma * p
-                supply = (ko + kt * tau) * drop * (drop * drop + ptr2) ** -0.25
+            if orifice:                                # orifice form of the supply (FlowPort.flow)
+                ks, kt = ks0 + ksr * tau, kt0 + ktr * tau
+                supply = 0.0
+                if ks > 0.0:
+                    d = ps - p
+                    supply += ks * d * (d * d + ptr2) ** -0.25
+                if kt > 0.0:
+                    d = p - pt
+                    supply -= kt * d * (d * d + ptr2) ** -0.25
             else:
                 supply = q0 + qs * p + qt * tau
             dp = kp * (supply - dm * w - leak)
@@ -139,8 +148,9 @@ class GearMotor:
         _, dleak = self.leakage(w, p)
         j = self.jm + load.inertia
         slope = abs(q.dq_dp)
-        if q.sigma:                   # the orifice law's steepest slope, at zero drop: |k| / sqrt(p_tr)
-            slope = max(slope, (abs(q.k) + abs(q.dk_dt) * 1e-3) / math.sqrt(q.p_tr))
+        if q.orifice:                 # the orifice law's steepest slope, at zero drop: k / sqrt(p_tr)
+            k_open = max(abs(q.k_s), abs(q.k_t)) + max(abs(q.dks_dt), abs(q.dkt_dt)) * 1e-3
+            slope = max(slope, k_open / math.sqrt(q.p_tr))
         pressure_pole = self.kp * (slope + dleak)
         speed_pole = abs(self.friction_slope(w) + load.damping) / j
         hydraulic_mode = math.sqrt(self.kp * self.dm * self.dm / j)

@@ -47,23 +47,57 @@ class FlowPort:
     p_lin: float = 0.0   #: pressure at which ``q`` was evaluated [Pa]
     dq_dt: float = 0.0   #: rate of change of ``q`` [m^3/s^2]
     tau_lin: float = 0.0  #: when ``q`` was evaluated, from the start of the receiver's step [s]
-    #: orifice form, exact for a metering edge at any receiving pressure: with ``sigma`` = +-1,
-    #: ``Q(p, tau) = (k + dk/dt (tau - tau_lin)) g(p_o - sigma p)`` with the orifice law ``g`` of
-    #: :func:`components.hydraulics.orifice_flow` and its transition pressure ``p_tr``; ``sigma = 0``
-    #: (a host that connects only the linear fields): the linear form above.
-    k: float = 0.0       #: orifice coefficient, signed with the flow direction [m^3/(s*sqrt(Pa))]
-    dk_dt: float = 0.0   #: its rate from the spool motion [m^3/(s^2*sqrt(Pa))]
-    p_o: float = 0.0     #: pressure drop across the edge at p = 0 [Pa]
-    sigma: float = 0.0   #: sign of p in the drop; 0: linear form
-    p_tr: float = 1.0    #: laminar/turbulent transition pressure of ``g`` [Pa]
+    #: orifice form, exact for the metering edges at any receiving pressure (``orifice = 1``)::
+    #:
+    #:     Q(p, tau) = [k_s]+ g(p_s - p) - [k_t]+ g(p - p_t),   k(tau) = k + dk/dt (tau - tau_lin)
+    #:
+    #: ``[k]+ = max(k, 0)`` (a closing edge stays closed, a crossing spool opens the other edge), ``g``
+    #: the orifice law of :func:`components.hydraulics.orifice_flow` with transition pressure ``p_tr``.
+    #: ``orifice = 0`` (a host that connects only the linear fields): the linear form above.
+    k_s: float = 0.0      #: supply-edge coefficient [m^3/(s*sqrt(Pa))] (may be negative: closed)
+    dks_dt: float = 0.0   #: its rate [m^3/(s^2*sqrt(Pa))]
+    p_s: float = 0.0      #: pressure behind the supply edge [Pa]
+    k_t: float = 0.0      #: tank-edge coefficient [m^3/(s*sqrt(Pa))]
+    dkt_dt: float = 0.0   #: its rate [m^3/(s^2*sqrt(Pa))]
+    p_t: float = 0.0      #: pressure behind the tank edge [Pa]
+    p_tr: float = 1.0     #: transition pressure of ``g`` [Pa]
+    orifice: float = 0.0  #: 1: the orifice form; 0: the linear form
+
+    def _edges(self, tau: float) -> tuple[float, float]:
+        dt = tau - self.tau_lin
+        return max(self.k_s + self.dks_dt * dt, 0.0), max(self.k_t + self.dkt_dt * dt, 0.0)
 
     def flow(self, p: float, tau: float) -> float:
         """Flow at receiving pressure ``p``, ``tau`` from the start of the receiver's step: the orifice form if
-        ``sigma`` is set, else ``q + dq/dp (p - p_lin) + dq/dt (tau - tau_lin)``."""
-        if self.sigma:
-            dp = self.p_o - self.sigma * p
-            return (self.k + self.dk_dt * (tau - self.tau_lin)) * dp * (dp * dp + self.p_tr * self.p_tr) ** -0.25
+        ``orifice`` is set, else ``q + dq/dp (p - p_lin) + dq/dt (tau - tau_lin)``."""
+        if self.orifice:
+            ks, kt = self._edges(tau)
+            r2 = self.p_tr * self.p_tr
+            ds, dt = self.p_s - p, p - self.p_t
+            return ks * ds * (ds * ds + r2) ** -0.25 - kt * dt * (dt * dt + r2) ** -0.25
         return self.q + self.dq_dp * (p - self.p_lin) + self.dq_dt * (tau - self.tau_lin)
+
+    def slope(self, p: float, tau: float) -> float:
+        """``dQ/dp`` at ``(p, tau)``."""
+        if self.orifice:
+            ks, kt = self._edges(tau)
+            r2 = self.p_tr * self.p_tr
+            ds, dt = self.p_s - p, p - self.p_t
+            gs = (0.5 * ds * ds + r2) * (ds * ds + r2) ** -1.25
+            gt = (0.5 * dt * dt + r2) * (dt * dt + r2) ** -1.25
+            return -ks * gs - kt * gt
+        return self.dq_dp
+
+    def rate(self, p: float, tau: float) -> float:
+        """``dQ/dtau`` at ``(p, tau)``."""
+        if self.orifice:
+            dt = tau - self.tau_lin
+            r2 = self.p_tr * self.p_tr
+            ds, dtk = self.p_s - p, p - self.p_t
+            rs = self.dks_dt if self.k_s + self.dks_dt * dt > 0.0 else 0.0
+            rt = self.dkt_dt if self.k_t + self.dkt_dt * dt > 0.0 else 0.0
+            return rs * ds * (ds * ds + r2) ** -0.25 - rt * dtk * (dtk * dtk + r2) ** -0.25
+        return self.dq_dt
 
 
 def evaluation_offset(t_q: float, t: float, h: float) -> float:

@@ -37,6 +37,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .hydraulics import orifice_flow
+from .interfaces import FlowPort
 from .parameters import ParamSpec, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
 SPECS: tuple[ParamSpec, ...] = (
@@ -123,6 +124,19 @@ class ProportionalPressureValve:
             dq_a_dx=g1 + g4,
             dq_b_dx=-g2 - g3,
         )
+
+    def ports(self, x_s: float, v_s: float, p_a: float, p_b: float) -> tuple[FlowPort, FlowPort]:
+        """Supplies to chambers A and B at spool ``(x_s, v_s)``: linearised at ``(p_a, p_b)`` and in orifice
+        form (edges ``k (u +- x_s)``, rates ``+-k v_s``; eqs. 2.1-2.4 at any chamber pressure)."""
+        f = self.flows(x_s, p_a, p_b)
+        k = self.k_orifice
+        plus, minus, rate = k * (self.u + x_s), k * (self.u - x_s), k * v_s
+        common = dict(p_s=self.ps, p_t=self.pt, p_tr=self.p_tr, orifice=1.0)
+        qa = FlowPort(f.q_a, f.dq_a_dp_a, p_a, f.dq_a_dx * v_s, k_s=plus, dks_dt=rate, k_t=minus, dkt_dt=-rate,
+                      **common)
+        qb = FlowPort(f.q_b, f.dq_b_dp_b, p_b, f.dq_b_dx * v_s, k_s=minus, dks_dt=-rate, k_t=plus, dkt_dt=rate,
+                      **common)
+        return qa, qb
 
     # --- spool -------------------------------------------------------------
     def spool_force(self, v_i: float, p_a: float, p_b: float) -> float:

@@ -77,5 +77,6 @@ class Servovalve:
         """Linearised supply to the motor at spool ``x_v``, command ``u``, load pressure ``p_l``."""
         q, dq_dp, dq_dx = self.flow(x_v, p_l)
         rate = self.spool_rate(x_v, u)
-        return FlowPort(q, dq_dp, p_l, dq_dx * rate, k=self.c * x_v, dk_dt=self.c * rate, p_o=self.dp0,
-                        sigma=1.0 if x_v >= 0.0 else -1.0, p_tr=self.p_tr)
+        # orifice form: Q_L = c [x_v]+ g(dp0 - P_L) - c [-x_v]+ g(P_L + dp0)  (eq. 2 for both spool signs)
+        return FlowPort(q, dq_dp, p_l, dq_dx * rate, k_s=self.c * x_v, dks_dt=self.c * rate, p_s=self.dp0,
+                        k_t=-self.c * x_v, dkt_dt=-self.c * rate, p_t=-self.dp0, p_tr=self.p_tr, orifice=1.0)

@@ -38,7 +38,8 @@ from .signals import make_signal, make_signal_rate
 
 #: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
 JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "k_load", "b_load",
-                             "k_o", "dko_dt", "p_o", "sigma", "p_tr",
+                             "kS", "dkS_dt", "kT", "dkT_dt", "kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB",
+                             "dkSB_dt", "kTB", "dkTB_dt", "pS", "pT", "p_tr", "orifice",
                              "dpA_dt", "dpB_dt"})
 COUPLINGS = ("interface_jacobian", "zoh")
 #: most communication steps one run may take (the papers' longest run, Kim & Chang's 2 s at 0.1 ms, takes

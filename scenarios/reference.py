@@ -199,22 +199,35 @@ class ChoReference(_Base):
     def x0(self):
         return [0.0, 0.0, *self.cyl.initial_state()]
 
+    def external_force(self, t: float) -> float:
+        """``load.F_ext`` from its signal (0 if the experiment does not drive it) [N]."""
+        fn = self.signals.get("load.F_ext")
+        return fn(t) if fn is not None else 0.0
+
+    def events(self):
+        sig = self.exp.inputs.get("load.F_ext")
+        return [float(sig.args["time"])] if sig is not None and sig.kind == "step" else []
+
     def atol(self):
         return np.array([1e-12, 1e-9, 1.0, 1.0, 1e-12, 1e-9])
 
     def rhs(self, t, x, v_i):
-        x_s, v_s, pa, pb, y, v = x
+        x_s, v_s, pla, plb, y, v = x                       # liquid pressures (components.cylinder)
+        pa, pb = self.cyl.pressures((pla, plb, y, v))
         fl = self.valve.flows(x_s, pa, pb)
         dxs, dvs = self.valve.spool_rhs((x_s, v_s), v_i, pa, pb)
-        port = self.load.port(y, v)
-        f, _ = self.cyl.rhs((pa, pb, y, v), 0.0, FlowPort(fl.q_a, 0.0, pa), FlowPort(fl.q_b, 0.0, pb), port)
+        port = self.load.port(y, v, self.external_force(t))
+        f, _ = self.cyl.rhs((pla, plb, y, v), 0.0, FlowPort(fl.q_a, 0.0, pa), FlowPort(fl.q_b, 0.0, pb), port)
         return [dxs, dvs, f[0], f[1], f[2], f[3]]
 
     def values(self, t, x, v_i):
-        x_s, v_s, pa, pb, y, v = x
+        x_s, v_s, pla, plb, y, v = x
+        pa, pb = self.cyl.pressures((pla, plb, y, v))
+        cav_a, cav_b = self.cyl.cavity_volumes((pla, plb, y, v))
         out = {"valve.x_s": x_s, "valve.v_s": v_s, "valve.v_i": v_i, "cylinder.p_A": pa, "cylinder.p_B": pb,
-               "cylinder.p_L": pa - pb, "cylinder.y": y, "cylinder.v": v,
-               "cylinder.F": self.cyl.actuator_force((pa, pb, y, v)), "load.F_load": self.load.force(y, v),
+               "cylinder.p_L": pa - pb, "cylinder.y": y, "cylinder.v": v, "cylinder.V_cav_A": cav_a,
+               "cylinder.V_cav_B": cav_b,
+               "cylinder.F": self.cyl.actuator_force((pla, plb, y, v)), "load.F_load": self.load.force(y, v, self.external_force(t)),
                "controller.u": v_i}
         fn = self.signals.get("controller.r")
         if fn is not None:

@@ -85,7 +85,8 @@ def test_plain_zoh_cut_is_what_the_jacobian_coupling_fixes(fmu_dir):
     """The same cut without interface Jacobians, stepped as a Jacobi master does, blows up at the thesis-like
     1e-4 s step; with the Jacobians it follows the monolithic run under either order."""
     zoh = simulate(resolve_scenario("force_step", dict(stop_time=0.05, coupling="zoh", order="jacobi")), fmu_dir)
-    assert (not zoh.ok) or np.max(np.abs(zoh["cylinder.F"])) > 10 * 3800
+    # it oscillates between the vapour floor and far above the supply (the floor keeps it bounded)
+    assert (not zoh.ok) or np.ptp(zoh["cylinder.F"][-50:]) > 3800
     for order in ("jacobi", "experiment"):
         errs = max_rel_errors("force_step", dict(stop_time=0.05, order=order, output_interval=1e-3), fmu_dir)
         assert max(errs.values()) < 1e-3, (order, errs)

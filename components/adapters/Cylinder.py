@@ -2,6 +2,7 @@
 import numpy as np
 
 from .base import HydroSlave as Fmi2Slave, Var
+from .ports import CHAMBER_ORIFICE_INPUTS, orifice_fields
 from ..cylinder import SPECS, DoubleActingCylinder
 from ..interfaces import FlowPort, TranslationalLoadPort, evaluation_offset
 
@@ -23,6 +24,7 @@ class Cylinder(Fmi2Slave):
         Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
         Var("t_Q", "s", "time at which Q_A, Q_B were evaluated (not connected, or at most the step start: at the "
                         "step start)"),
+        *CHAMBER_ORIFICE_INPUTS,
         Var("F_load", "N", "load force on the piston at (y_lin, v_lin), positive opposing extension"),
         Var("k_load", "N/m", "load stiffness dF/dy"),
         Var("b_load", "N.s/m", "load damping dF/dv"),
@@ -31,14 +33,16 @@ class Cylinder(Fmi2Slave):
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
     )
     OUTPUTS = (
-        Var("p_A", "Pa", "chamber-A pressure"),
-        Var("p_B", "Pa", "chamber-B pressure"),
+        Var("p_A", "Pa", "chamber-A pressure (gauge)"),
+        Var("p_B", "Pa", "chamber-B pressure (gauge)"),
         Var("p_L", "Pa", "load pressure p_A - p_B"),
         Var("y", "m", "piston position"),
         Var("v", "m/s", "piston velocity"),
         Var("F", "N", "actuator force A_A p_A - A_B p_B - F_friction (eq. 3.3)"),
         Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for the valve's spool)"),
         Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for the valve's spool)"),
+        Var("V_cav_A", "m3", "vapour cavity volume in chamber A (0 while the oil is liquid)"),
+        Var("V_cav_B", "m3", "vapour cavity volume in chamber B (0 while the oil is liquid)"),
     )
 
     def build(self, params):
@@ -47,14 +51,16 @@ class Cylinder(Fmi2Slave):
         self._publish()
 
     def _publish(self, h: float = 0.0, tau_q: float = 0.0):
-        pa, pb, y, v = (float(c) for c in self.x)
+        pa, pb = (float(c) for c in self.physics.pressures(self.x))
+        y, v = float(self.x[2]), float(self.x[3])
         self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
+        self.V_cav_A, self.V_cav_B = self.physics.cavity_volumes(self.x)
         self.F = self.physics.actuator_force(self.x)
         self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q))
 
     def _ports(self, tau_q: float = 0.0):
-        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q)
-        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q)
+        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
+        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
         load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
         return qa, qb, load
 

@@ -1,5 +1,6 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
 from .base import HydroSlave as Fmi2Slave, Var
+from .ports import ORIFICE_INPUTS, orifice_fields
 from ..gear_motor import SPECS, GearMotor as Physics
 from ..interfaces import FlowPort, RotationalLoadPort, evaluation_offset
 
@@ -16,11 +17,7 @@ class GearMotor(Fmi2Slave):
         Var("dQ_dt", "m3/s2", "rate of change of Q_L"),
         Var("t_Q", "s", "time at which Q_L was evaluated (not connected, or at most the step start: at the step "
                         "start)"),
-        Var("k_o", "m3/(s.Pa0.5)", "orifice form of the supply: Q_L = (k_o + dko_dt tau) g(p_o - sigma P_L)"),
-        Var("dko_dt", "m3/(s2.Pa0.5)", "orifice form: rate of k_o"),
-        Var("p_o", "Pa", "orifice form: pressure drop across the open edge at P_L = 0"),
-        Var("sigma", "1", "orifice form: sign of P_L in the drop; 0 (not connected): the linear form Q_L, dQ_dp"),
-        Var("p_tr", "Pa", "orifice form: transition pressure of the orifice law g", 1.0, 1e-300),
+        *ORIFICE_INPUTS,
         Var("T_L", "N.m", "load torque at omega_lin, positive opposing rotation"),
         Var("b_load", "N.m.s/rad", "load damping dT/domega"),
         Var("J_load", "kg.m2", "load inertia turning with the shaft", 0.0, 0.0),
@@ -46,7 +43,7 @@ class GearMotor(Fmi2Slave):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
         q = FlowPort(self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt, evaluation_offset(self.t_Q, t, h),
-                     self.k_o, self.dko_dt, self.p_o, self.sigma, self.p_tr)
+                     **orifice_fields(self))
         load = RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
         self.x = self.physics.step(self.x, h, q, load)
         self._publish()

@@ -1,5 +1,6 @@
 """FMU adapter: proportional pressure control valve (Cho 2001) -- physics in components.pressure_valve."""
 from .base import HydroSlave as Fmi2Slave, Var
+from .ports import CHAMBER_ORIFICE_OUTPUTS, publish_orifice
 from ..pressure_valve import SPECS, ProportionalPressureValve
 
 
@@ -30,6 +31,7 @@ class ProportionalValve(Fmi2Slave):
         Var("dQB_dt", "m3/s2", "rate of change of Q_B from the spool motion"),
         Var("Q_L", "m3/s", "load flow (Q_A - Q_B)/2, eq. 2.7"),
         Var("t_Q", "s", "time at which Q_A and Q_B were evaluated (end of the valve's last step)"),
+        *CHAMBER_ORIFICE_OUTPUTS,
     )
 
     def build(self, params):
@@ -47,6 +49,9 @@ class ProportionalValve(Fmi2Slave):
         self.p_A_lin, self.p_B_lin = self.p_A, self.p_B
         self.dQA_dt, self.dQB_dt = f.dq_a_dx * v_s, f.dq_b_dx * v_s
         self.Q_L = 0.5 * (f.q_a - f.q_b)
+        qa, qb = self.physics.ports(x_s, v_s, self.p_A, self.p_B)
+        publish_orifice(self, qa, "A")
+        publish_orifice(self, qb, "B", shared=False)
 
     def advance(self, t, h):
         self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt,

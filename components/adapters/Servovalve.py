@@ -1,5 +1,6 @@
 """FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
 from .base import HydroSlave as Fmi2Slave, Var
+from .ports import ORIFICE_OUTPUTS, publish_orifice
 from ..servovalve import SPECS, Servovalve as Physics
 
 
@@ -20,11 +21,7 @@ class Servovalve(Fmi2Slave):
         Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
         Var("dQ_dt", "m3/s2", "rate of change of Q_L from the spool motion"),
         Var("t_Q", "s", "time at which Q_L was evaluated (end of the valve's last step)"),
-        Var("k_o", "m3/(s.Pa0.5)", "orifice form of the port: coefficient C_vK_v x_v of the open metering edge"),
-        Var("dko_dt", "m3/(s2.Pa0.5)", "orifice form: rate of k_o from the spool motion"),
-        Var("p_o", "Pa", "orifice form: pressure drop across the open edge at P_L = 0 (P_s - P_T)"),
-        Var("sigma", "1", "orifice form: Q_L = k_o g(p_o - sigma P_L), sigma = sign(x_v)"),
-        Var("p_tr", "Pa", "orifice form: transition pressure of the orifice law g"),
+        *ORIFICE_OUTPUTS,
     )
 
     def build(self, params):
@@ -37,7 +34,7 @@ class Servovalve(Fmi2Slave):
         port = self.physics.port(self.spool, self.u, self.p_L)
         self.x_v = self.spool
         self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt = port.q, port.dq_dp, port.p_lin, port.dq_dt
-        self.k_o, self.dko_dt, self.p_o, self.sigma, self.p_tr = port.k, port.dk_dt, port.p_o, port.sigma, port.p_tr
+        publish_orifice(self, port)
 
     def advance(self, t, h):
         self.spool = self.physics.spool_step(self.spool, self.u, h, self.du_dt)

@@ -28,6 +28,9 @@ from ..run import simulate
 BENCHMARKS = {
     "velocity_step": ({}, None, "plant step"),
     "force_step": ({}, 2.0e-5, "largest stable RK4 step below the spool limit 2.5e-5 s"),
+    # ten times the paper's exchange step (the FMUs still sub-step at the paper's 0.1 ms RK4), with its
+    # error against the monolithic Radau run
+    "velocity_step@1ms": ({"step_size": 1e-3, "output_interval": 1e-3}, 1e-4, "paper's RK4 step 1e-4 s"),
 }
 
 
@@ -39,6 +42,7 @@ class BenchLine:
     baseline_step: float
     baseline_note: str
     sim_time: float
+    error: float | None = None     #: max error / range of the headline signals against Radau (if measured)
 
     @property
     def ratio(self) -> float:
@@ -49,14 +53,25 @@ class BenchLine:
         return self.sim_time / self.cosim_s
 
     def line(self) -> str:
+        err = "" if self.error is None else f" error={self.error:.2e}"
         return (f"{self.name}: cosim_s={self.cosim_s:.3f} monolithic_s={self.monolithic_s:.3f} "
-                f"ratio={self.ratio:.2f} rtf={self.rtf:.2f} "
+                f"ratio={self.ratio:.2f} rtf={self.rtf:.2f}{err} "
                 f"(baseline RK4 h={self.baseline_step:g} s, {self.baseline_note})")
+
+
+def headline_error(resolved, result) -> float:
+    """Max error / range over the headline signals against the monolithic Radau run of the same settings."""
+    from ..reference import simulate_reference
+
+    ref = simulate_reference(resolved).signals
+    return max(float(np.max(np.abs(result[c] - np.interp(result.time, ref["time"], ref[c]))) / np.ptp(ref[c]))
+               for c in resolved.experiment.headline if np.ptp(ref[c]) > 0)
 
 
 def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchLine:
     overrides, h_base, note = BENCHMARKS[name]
-    resolved = resolve_scenario(name, overrides)
+    scenario = name.split("@", 1)[0]
+    resolved = resolve_scenario(scenario, overrides)
     e = resolved.experiment
     h = h_base or e.step_size
     cosim = math.inf
@@ -65,15 +80,16 @@ def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchL
         if r.error:
             raise RuntimeError(r.error)
         cosim = min(cosim, r.wall_time)
+    error = headline_error(resolved, r) if "@" in name else None
     mono = math.inf
     x_end = None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        x_end = simulate_fixed_step(resolve_scenario(name, overrides), h)
+        x_end = simulate_fixed_step(resolve_scenario(scenario, overrides), h)
         mono = min(mono, time.perf_counter() - t0)
     if x_end is None or not np.all(np.isfinite(x_end)):
         raise RuntimeError(f"{name}: the RK4 baseline is unstable at h = {h:g} s")
-    return BenchLine(name, cosim, mono, h, note, e.stop_time - e.start_time)
+    return BenchLine(name, cosim, mono, h, note, e.stop_time - e.start_time, error)
 
 
 FIXED_COST_SCRIPT = """
