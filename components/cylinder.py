@@ -28,8 +28,9 @@ liquid; the continuity equations above integrate them exactly.  The chamber
 pressure is ``p = P(p~)``, equal to ``p~`` above ``p_vap + w``, the vapour
 pressure ``p_vap`` for ``p~ <= p_vap - w``, and the C1 blend
 ``p_vap + (p~ - p_vap + w)^2 / (4 w)`` in between.  Below the floor the deficit
-is a vapour cavity of volume ``V_cav = max(0, p_vap - p~) V / beta``: the
-volume the chamber has grown by without liquid to fill it; it must refill
+is a vapour cavity of volume ``V_cav = max(0, p_vap - p~) V / beta``; the term
+``+ max(0, p_vap - p~) V'/V`` in ``p~'`` makes it grow by exactly the swept
+volume the valve does not fill (``V_cav' = V' - Q``), and it must refill
 before the pressure rises again.  Every flow and force is evaluated at ``p``,
 so the orifice laws see a real pressure.  ``cavitation = 0`` switches the floor
 off (``p = p~``: pure liquid, pressures can fall below zero absolute).
@@ -176,6 +177,12 @@ class DoubleActingCylinder:
         leak = self.ci * (pa - pb)
         dpa = ka * (qa.flow(pa, tau) - self.aa * v - leak)
         dpb = kb * (qb.flow(pb, tau) + self.ab * v + leak)
+        # below the floor the deficit is a cavity V_cav = (p_vap - p~) V / beta that must grow by exactly the
+        # unfilled swept volume, dV_cav/dt = V' - Q: that asks for the extra term (p_vap - p~) V'/V
+        da = max(0.0, self.p_vap - x[0]) if self.cav else 0.0
+        db = max(0.0, self.p_vap - x[1]) if self.cav else 0.0
+        dpa += da * self.aa * v / va
+        dpb -= db * self.ab * v / vb
         fr, dfr = self.friction(v)
         fst, kst, bst = self.stop_force(y, v)
         m = self.mp + load.mass
@@ -193,6 +200,14 @@ class DoubleActingCylinder:
         j[1, 3] = kb * self.ab
         j[1, 4] = kb * qb.rate(pb, tau)
         j[2, 3] = 1.0
+        if da > 0.0:
+            j[0, 0] -= self.aa * v / va
+            j[0, 2] -= da * self.aa * v * self.aa / (va * va)
+            j[0, 3] += da * self.aa / va
+        if db > 0.0:
+            j[1, 1] += self.ab * v / vb
+            j[1, 2] -= db * self.ab * v * self.ab / (vb * vb)
+            j[1, 3] -= db * self.ab / vb
         j[3, 0] = self.aa / m * sa
         j[3, 1] = -self.ab / m * sb
         j[3, 2] = -(load.stiffness + kst) / m

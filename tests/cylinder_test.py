@@ -96,3 +96,87 @@ def test_end_stop_holds_the_piston(cyl):
 def test_bad_parameters_are_named(change, message):
     with pytest.raises(ParameterError, match=message):
         DoubleActingCylinder(default_parameters(**change))
+
+
+# --- cavitation ------------------------------------------------------------------------------------------
+
+def _expand_closed_chambers(cyl, v0=0.05, h=1e-4, n=400):
+    """Closed chambers (no flow), the piston carried at ~v0 by a huge mass: chamber A expands."""
+    x = np.array([*cyl.initial_state()[:2], 0.0, v0])
+    heavy = TranslationalLoadPort(0.0, 0.0, 0.0, 1e12)
+    xs = [x]
+    for _ in range(n):
+        x = cyl.step(x, h, FlowPort(), FlowPort(), heavy)
+        xs.append(x)
+    return np.array(xs)
+
+
+def test_cavitation_floor_conserves_the_liquid_volume(cyl):
+    """Closed chamber A grows with the piston. Liquid: p = p0 - beta ln(V/V0) (eq. 2.9 with Q = 0) until it
+    reaches the vapour pressure at V1 = V0 exp((p0 - p_vap)/beta); from there the pressure stays at the floor
+    and the cavity is exactly the volume swept since, V_cav = V - V1 (the volume balance)."""
+    p = default_parameters()
+    xs = _expand_closed_chambers(cyl)
+    va = p.dead_volume_a + p.area_a * xs[:, 2]
+    liquid = p.initial_pressure_a - p.bulk_modulus * np.log(va / p.dead_volume_a)
+    before = liquid > p.vapour_pressure + p.cavitation_width
+    assert before.sum() > 3 and (~before).sum() > 100
+    assert np.allclose(xs[before, 0], liquid[before], rtol=1e-6)
+    pa = np.array([cyl.pressures(x)[0] for x in xs])
+    assert pa.min() >= p.vapour_pressure and pa[-1] == p.vapour_pressure
+    v1 = p.dead_volume_a * np.exp((p.initial_pressure_a - p.vapour_pressure) / p.bulk_modulus)
+    cav = np.array([cyl.cavity_volumes(x)[0] for x in xs])
+    late = va > v1 * 1.05
+    assert np.allclose(cav[late], va[late] - v1, rtol=2e-3), (cav[late][-1], va[late][-1] - v1)
+    assert cav[0] == 0.0
+
+
+def test_without_the_floor_the_pressure_falls_below_vacuum():
+    off = DoubleActingCylinder(default_parameters(cavitation=0.0))
+    xs = _expand_closed_chambers(off)
+    pa = np.array([off.pressures(x)[0] for x in xs])
+    assert pa.min() < -101325.0                                # below zero absolute: unphysical
+    assert np.array_equal(pa, xs[:, 0])
+
+
+def test_floor_blend_is_c1_and_invertible(cyl):
+    p = default_parameters()
+    for d in np.linspace(-3, 3, 61) * p.cavitation_width:
+        q, s = cyl.chamber_pressure(p.vapour_pressure + d)
+        q2, _ = cyl.chamber_pressure(p.vapour_pressure + d + 1.0)
+        assert q >= p.vapour_pressure and 0.0 <= s <= 1.0
+        assert (q2 - q) == pytest.approx(s, abs=2e-4)            # slope is the derivative
+        if q > p.vapour_pressure:
+            assert cyl.chamber_pressure(cyl.liquid_pressure(q))[0] == pytest.approx(q, rel=1e-12)
+    assert cyl.chamber_pressure(3e6) == (3e6, 1.0)               # the operating range is untouched
+
+
+def test_cavitation_jacobian_matches_finite_differences(cyl):
+    p = default_parameters()
+    x = np.array([p.vapour_pressure + 0.3 * p.cavitation_width, 4e6, 1e-3, 0.2])
+    qa = FlowPort(0.0, 0.0, 0.0, 0.0, 0.0, k_s=1e-7, p_s=6.67e6, k_t=2e-7, p_t=0.0, p_tr=1e4, orifice=1.0)
+    qb = FlowPort(1e-5, -1e-11, 4e6)
+    lp = load_port(x[2], x[3])
+    _, j = cyl.rhs(x, 0.0, qa, qb, lp)
+    for k, dx in ((0, 10.0), (1, 10.0)):
+        e = np.zeros(4)
+        e[k] = dx
+        fd = (cyl.rhs(x + e, 0.0, qa, qb, lp)[0] - cyl.rhs(x - e, 0.0, qa, qb, lp)[0]) / (2 * dx)
+        assert np.allclose(j[:4, k], fd[:4], rtol=1e-5, atol=1e-6 * np.abs(fd).max()), k
+
+
+def test_orifice_port_equals_the_valve_flows_at_any_pressure():
+    """The valve's orifice form, evaluated by the receiver, equals eqs. (2.1)-(2.4) at chamber pressures far
+    from where it was published (the linear form does not), and its slope is dQ/dp."""
+    from components.pressure_valve import ProportionalPressureValve, default_parameters as valve_defaults
+
+    valve = ProportionalPressureValve(valve_defaults())
+    x_s, v_s = 5e-5, 1e-3
+    qa, qb = valve.ports(x_s, v_s, 3.3e6, 3.3e6)
+    for pa in (-9e4, 0.0, 1e5, 3.3e6, 6.6e6, 7e6):
+        exact = valve.flows(x_s + v_s * 1e-4, pa, 3.3e6)
+        assert qa.flow(pa, 1e-4) == pytest.approx(exact.q_a, rel=1e-9, abs=1e-15)
+        assert qb.flow(3.3e6, 1e-4) == pytest.approx(exact.q_b, rel=1e-9, abs=1e-15)
+        assert qa.slope(pa, 1e-4) == pytest.approx(exact.dq_a_dp_a, rel=1e-9)
+    linear = FlowPort(qa.q, qa.dq_dp, qa.p_lin, qa.dq_dt)
+    assert abs(linear.flow(0.0, 0.0) - valve.flows(x_s, 0.0, 3.3e6).q_a) > 0.05 * abs(qa.q)
