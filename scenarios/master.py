@@ -349,9 +349,15 @@ class Master:
                 self.signal_fns[companion] = fn
                 self.slot[companion] = len(self.slot)
                 drivers[companion] = fn
+        # read back only the outputs something uses: a connection, the record, or the recorded inputs' drivers
+        self.record = expand_outputs(e.outputs, self.system, {n: i.file.md for n, i in self.instances.items()},
+                                     set(self.signal_fns))
+        needed = set(self.record) | set(e.headline)
+        needed |= {c.src for c in self.system.connections if c.dst in drivers or c.dst in needed}
         for inst in self.instances.values():
             inst.inputs = [(k.split(".", 1)[1], d) for k, d in drivers.items() if k.startswith(inst.name + ".")]
-            inst.outputs = [v.name for v in inst.file.md.modelVariables if v.causality == "output"]
+            inst.outputs = [v.name for v in inst.file.md.modelVariables
+                            if v.causality == "output" and f"{inst.name}.{v.name}" in needed]
             inst.in_vr = (fmi2ValueReference * len(inst.inputs))(*[inst.file.vars[n].valueReference
                                                                    for n, _ in inst.inputs])
             inst.in_val = (fmi2Real * len(inst.inputs))()
@@ -386,9 +392,8 @@ class Master:
             inst = self._instance(name)
             k = hi / h
             inst.k = int(round(k)) if abs(k - round(k)) < 1e-6 * max(1.0, k) and round(k) >= 1 else 1
+        self._group_plan = [(g, all(inst.k == 1 for inst in g)) for g in self.groups]
         # recording: outputs by their slot, a connected input by the output that drives it
-        self.record = expand_outputs(e.outputs, self.system, {n: i.file.md for n, i in self.instances.items()},
-                                     set(self.signal_fns))
         for ref in self.record:
             if ref not in self.slot:
                 i, v = _split(ref)
@@ -495,8 +500,8 @@ class Master:
         self._where[1] = t
         for target, fn in self.signal_fns.items():
             vals[self.slot[target]] = fn(t)
-        for group in self.groups:
-            active = group if all(inst.k == 1 for inst in group) else [inst for inst in group if n % inst.k == 0]
+        for group, every_step in self._group_plan:
+            active = group if every_step else [inst for inst in group if n % inst.k == 0]
             for inst in active:
                 self._where[0] = inst.name
                 buf = inst.in_val
