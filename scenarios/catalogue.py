@@ -54,11 +54,23 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in EXPERIMENT_DIR.glob("*.toml"))
 
 
+_PARSED: dict[tuple, Scenario] = {}
+
+
 def load_scenario(name: str) -> Scenario:
-    """Read a scenario (experiment file and its SSD) by name."""
+    """Read a scenario (experiment file and its SSD) by name; a copy of the parsed files, which are read
+    again only when they change (a sweep resolves the same scenario thousands of times)."""
     path = EXPERIMENT_DIR / f"{name}.toml"
     if not path.exists():
         raise ScenarioError(f"unknown scenario {name!r}; valid: {', '.join(scenario_names())}")
+    key = (name, path.stat().st_mtime_ns, max((f.stat().st_mtime_ns for f in SYSTEM_DIR.glob('*.ssd')), default=0))
+    hit = _PARSED.get(key)
+    if hit is None:
+        hit = _PARSED[key] = _parse_scenario(name, path)
+    return copy.deepcopy(hit)
+
+
+def _parse_scenario(name: str, path: Path) -> Scenario:
     with path.open("rb") as fh:
         raw = tomllib.load(fh)
     system = read_ssd(SYSTEM_DIR / f"{raw['system']}.ssd")
@@ -146,7 +158,7 @@ def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
 
 def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = None) -> ResolvedScenario:
     """Apply overrides (named parameters, experiment keys, ``instance.parameter``)."""
-    scenario = copy.deepcopy(load_scenario(name) if isinstance(name, str) else name)
+    scenario = load_scenario(name) if isinstance(name, str) else copy.deepcopy(name)
     values = {p.name: p.default for p in scenario.parameters.values()}
     coupling = "interface_jacobian"
     e = scenario.experiment

@@ -226,6 +226,17 @@ def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: di
     return list(dict.fromkeys([o for o in outputs if o != "all"] + every))
 
 
+def _holding_the_gil(function):
+    """The same C function, called without releasing the GIL.
+
+    FMPy loads FMUs with ``ctypes.CDLL``, whose calls release the GIL. A Python FMU (pythonfmu) takes it back
+    at once, so every call is a GIL hand-off, and any other thread in the process can win it: a Dask
+    worker's event loop made short runs 50 % slower. ``PYFUNCTYPE`` keeps the GIL; pythonfmu's
+    ``PyGILState_Ensure`` is re-entrant, and a C FMU simply runs."""
+    proto = ctypes.PYFUNCTYPE(function.restype, *function.argtypes)
+    return proto(ctypes.cast(function, ctypes.c_void_p).value)
+
+
 def rate_companion(ref: str, variables: dict) -> str | None:
     """``instance.dX_dt`` if the FMU has that input: the rate of input ``X`` over a step (the naming of
     :mod:`components.interfaces`: ``v_i`` -> ``dvi_dt``, ``p_A`` -> ``dpA_dt``), else ``None``."""
@@ -366,9 +377,9 @@ class Master:
             inst.out_val = (fmi2Real * len(inst.outputs))()
             inst.out_slots = [self.slot[f"{inst.name}.{o}"] for o in inst.outputs]
             # FMPy's typed ctypes functions, called directly: the status is checked here
-            inst.c_set = inst.slave._functions["fmi2SetReal"]
-            inst.c_get = inst.slave._functions["fmi2GetReal"]
-            inst.c_step = inst.slave._functions["fmi2DoStep"]
+            inst.c_set = _holding_the_gil(inst.slave._functions["fmi2SetReal"])
+            inst.c_get = _holding_the_gil(inst.slave._functions["fmi2GetReal"])
+            inst.c_step = _holding_the_gil(inst.slave._functions["fmi2DoStep"])
             inst.in_sources = [d for _, d in inst.inputs]
         # parameters
         for comp in self.system.components:

@@ -28,28 +28,55 @@ DISPLAY = {"Pa": ("bar", 1e-5), "m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m3/s": 
 
 
 class Progress:
-    """A text progress bar on stderr that appears only once a run has taken more than a second."""
+    """Progress of a run, a reproduction or a study.
 
-    def __init__(self, label: str, stream=None, delay: float = 1.0):
+    In a terminal or a notebook: a tqdm bar (``tqdm.auto``) that appears once the work has taken ``delay``
+    seconds.  Anywhere else (a log, CI output): one plain line at every 10 %, never a carriage return.
+    Call it with the finished fraction, or give ``total`` and call :meth:`advance` with units done."""
+
+    def __init__(self, label: str, stream=None, delay: float = 1.0, total: int | None = None):
         self.label, self.stream, self.delay = label, stream or sys.stderr, delay
+        self.total, self.done = total or 1000, 0
+        self.fraction_mode = total is None
         self.t0 = time.perf_counter()
-        self.shown = False
+        self.next_pct = 10
+        interactive = "ipykernel" in sys.modules or (hasattr(self.stream, "isatty") and self.stream.isatty())
+        self.bar = None
+        if interactive:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, desc=label, file=self.stream, delay=delay, leave=True,
+                            unit="" if self.fraction_mode else " runs",
+                            bar_format="{l_bar}{bar}| {elapsed}<{remaining}" if self.fraction_mode else None)
 
     def __call__(self, fraction: float) -> None:
+        self._to(int(round(min(1.0, max(0.0, fraction)) * self.total)))
+
+    def advance(self, n: int = 1) -> None:
+        self._to(self.done + n)
+
+    def _to(self, done: int) -> None:
+        step, self.done = done - self.done, done
+        if self.bar is not None:
+            self.bar.update(step)
+            if done >= self.total:
+                self.close()
+            return
         elapsed = time.perf_counter() - self.t0
-        if elapsed < self.delay and fraction < 1.0:
+        pct = 100.0 * done / self.total
+        if pct + 1e-9 < self.next_pct or elapsed < self.delay:
             return
-        if not self.shown and fraction >= 1.0 and elapsed < self.delay:
-            return
-        self.shown = True
-        width = 30
-        filled = int(round(width * fraction))
-        eta = elapsed / fraction * (1.0 - fraction) if fraction > 0 else math.inf
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}% "
-                          f"eta {eta:5.1f} s")
-        if fraction >= 1.0:
-            self.stream.write("\n")
+        while self.next_pct <= pct + 1e-9:
+            self.next_pct += 10
+        eta = elapsed / done * (self.total - done) if done else math.inf
+        what = "" if self.fraction_mode else f" ({done}/{self.total})"
+        self.stream.write(f"{self.label}: {pct:.0f} %{what}, {elapsed:.1f} s, eta {eta:.1f} s\n")
         self.stream.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def itae_response(t: np.ndarray, reference: float, omega: float) -> np.ndarray:
@@ -110,20 +137,32 @@ def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, ou
     return simulate(resolved, fmu_dir, bar)
 
 
+def csv_text(result: CosimResult) -> str:
+    """The signals as CSV text: ``time`` first, then ``instance.variable`` columns (SI)."""
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(list(result.signals.dtype.names))
+    for row in result.signals:
+        w.writerow([f"{float(v):.10g}" for v in row])
+    return buf.getvalue()
+
+
+def csv_meta(result: CosimResult) -> dict:
+    """What ``<stem>.meta.json`` holds: columns, units, error, timing and the run's settings."""
+    names = list(result.signals.dtype.names)
+    return dict(columns=names, units={n: result.units.get(n, "") for n in names}, error=result.error,
+                failed_at=result.failed_at, failed_instance=result.failed_instance,
+                wall_time_s=result.wall_time, **{k: v for k, v in result.meta.items()})
+
+
 def write_csv(result: CosimResult, path: Path) -> None:
     """CSV with ``time`` first, then ``instance.variable`` columns (SI); units in ``<stem>.meta.json``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = list(result.signals.dtype.names)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for row in result.signals:
-            w.writerow([f"{float(v):.10g}" for v in row])
-    meta = dict(columns=names, units={n: result.units.get(n, "") for n in names}, error=result.error,
-                failed_at=result.failed_at, failed_instance=result.failed_instance,
-                wall_time_s=result.wall_time, **{k: v for k, v in result.meta.items()})
-    path.with_suffix(".meta.json").write_text(json.dumps(meta, indent=2, default=float))
+    path.write_text(csv_text(result))
+    path.with_suffix(".meta.json").write_text(json.dumps(csv_meta(result), indent=2, default=float))
 
 
 def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") -> None:
@@ -171,4 +210,5 @@ def run_to_files(name: str, out: Path, overrides: dict[str, Any], fmu_dir: Path 
     return result
 
 
-__all__ = ["run", "simulate", "write_csv", "plot", "run_to_files", "ScenarioError"]
+__all__ = ["run", "simulate", "write_csv", "csv_text", "csv_meta", "plot", "run_to_files", "Progress",
+           "ScenarioError"]

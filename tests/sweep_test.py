@@ -71,3 +71,87 @@ def test_interrupted_sweep_resumes(fmu_dir, tmp_path, client):
     after = {f.name: f.stat().st_mtime_ns for f in (tmp_path / "runs").glob("*.json")}
     assert all(after[n] == t for n, t in before.items() if not n.startswith(victim))
     assert {r["id"] for r in index_rows(tmp_path)} == {run_id("force_step", p) for p in points}
+
+
+def test_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    from scenarios.tools.sweep import SCHEDULER_TIMEOUT_S
+
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "scenarios", "sweep", "force_step", "--grid", "amplitude=1:2:2",
+                          "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path), "--quiet"],
+                         capture_output=True, text=True, timeout=120)
+    took = time.perf_counter() - t0
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.strip().count("\n") == 0 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in out.stderr
+    assert took < SCHEDULER_TIMEOUT_S + 15
+
+
+def test_a_killed_worker_loses_nothing(fmu_dir, tmp_path):
+    """SIGKILL one of two workers mid-study: its runs are retried on the other (and on its restarted
+    successor), every run finishes, every record and signal file is there."""
+    import logging
+    import os
+    import signal
+    import threading
+
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.CRITICAL)
+    c = Client(cluster)
+    try:
+        pids = list(c.run(os.getpid).values())
+        points = [dict(stop_time=0.02, reference=5.0 + 0.25 * i) for i in range(160)]
+        killed = []
+
+        def kill_when_running():
+            runs = tmp_path / "runs"
+            while len([f for f in runs.glob("*.json") if not f.name.endswith(".meta.json")]) < 10:
+                threading.Event().wait(0.05)
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+        watcher = threading.Thread(target=kill_when_running, daemon=True)
+        watcher.start()
+        res = run_sweep("velocity_step", points, tmp_path, fmu_dir=fmu_dir, progress=False, client=c)
+        watcher.join(timeout=5)
+    finally:
+        c.close()
+        cluster.close()
+    assert killed, "the worker was not killed during the study"
+    assert res.failed == 0 and len(res.records) == len(points)
+    for p in points:
+        rid = run_id("velocity_step", p)
+        assert (tmp_path / "runs" / f"{rid}.json").exists() and (tmp_path / "runs" / f"{rid}.csv").exists()
+    assert len(index_rows(tmp_path)) == len(points)
+
+
+def test_ctrl_c_leaves_a_state_the_same_command_resumes(fmu_dir, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-m", "scenarios", "sweep", "velocity_step", "--grid", "reference=5:60:240",
+           "--set", "stop_time=0.02", "--workers", "1", "--fmus", str(fmu_dir), "--out", str(tmp_path), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = tmp_path / "runs"
+
+    def finished():
+        return {f.stem for f in runs.glob("*.json") if not f.name.endswith(".meta.json")}
+    deadline = time.time() + 120
+    while time.time() < deadline and len(finished()) < 20:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    finished = finished()
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in err and err.strip().count("\n") == 0, err
+    assert 20 <= len(finished) < 240
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"{len(finished)} already done" in again.stdout
+    assert len(index_rows(tmp_path)) == 240

@@ -145,20 +145,29 @@ def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: in
     return lines
 
 
-def bench_sweep(runs: int = 200, fmu_dir: Path | None = None, workers: tuple[int, ...] = (1, 2)) -> list[str]:
-    """Throughput of a ``runs``-point sweep (velocity_step, 0.2 s each) on 1 and on 2 local workers."""
+def bench_sweep(runs: int = 200, fmu_dir: Path | None = None, workers: tuple[int, ...] = (1, 2),
+                stop_time: float = 0.02) -> list[str]:
+    """Throughput of a ``runs``-point sweep (velocity_step, ``stop_time`` each) on 1 and on 2 local workers,
+    with each worker's RSS growth; cluster start-up is not counted."""
     import tempfile
 
-    from .sweep import run_sweep
+    from .sweep import make_client, run_sweep
 
-    points = [dict(stop_time=0.2, reference=10.0 + 0.5 * i) for i in range(runs)]
+    points = [dict(stop_time=stop_time, reference=10.0 + 0.5 * i) for i in range(runs)]
     rates = {}
     lines = []
     for n in workers:
-        with tempfile.TemporaryDirectory() as tmp:
-            res = run_sweep("velocity_step", points, Path(tmp), workers=n, fmu_dir=fmu_dir, progress=False)
+        client, cluster = make_client(n, None)
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                res = run_sweep("velocity_step", points, Path(tmp), fmu_dir=fmu_dir, progress=False, client=client)
+        finally:
+            client.close()
+            cluster.close()
         rates[n] = res.runs_per_s
-        lines.append(f"sweep_{runs}_runs_{n}_workers: runs_per_s={res.runs_per_s:.2f} wall_s={res.wall_s:.1f}")
+        growth = max((b - a for a, b in res.worker_rss_mb.values()), default=float("nan"))
+        lines.append(f"sweep_{runs}_runs_of_{stop_time:g}s_{n}_workers: runs_per_s={res.runs_per_s:.2f} "
+                     f"wall_s={res.wall_s:.1f} worker_rss_growth_mb={growth:.1f}")
     if 1 in rates and len(rates) > 1:
         top = max(workers)
         lines.append(f"sweep_speedup_{top}_vs_1_workers: {rates[top] / rates[1]:.2f}")

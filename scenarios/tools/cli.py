@@ -17,6 +17,7 @@ from components.parameters import ParameterError
 from ..catalogue import load_scenario, scenario_names, settable
 from ..model import ScenarioError
 from ..run import DEFAULT_FMU_DIR, run_to_files
+from .sweep import SweepInterrupted
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -284,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
+        return 130
+    except SweepInterrupted as exc:    # Ctrl-C in a sweep: what finished is kept, the same command resumes
+        print(f"error: {exc}", file=sys.stderr)
         return 130
     except BrokenPipeError:   # e.g. piped into head
         return 0

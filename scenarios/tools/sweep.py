@@ -77,27 +77,97 @@ def run_id(name: str, settings: dict[str, Any]) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None) -> dict:
-    """Run one point of a sweep and write its files (called on a Dask worker). Raises on failure."""
+#: a run that fails is tried once more on the same worker before it is reported failed
+RETRIES_PER_RUN = 1
+#: a batch (several runs in one task) whose worker dies is resubmitted this many times
+RETRIES_PER_BATCH = 2
+#: how long to wait for a given scheduler before a one-line error [s]
+SCHEDULER_TIMEOUT_S = 10.0
+#: index.csv and index.parquet are rewritten at most this often while a study runs [s] (index.jsonl per run)
+INDEX_EVERY_S = 10.0
+
+
+def local_fmu_dir(blobs: dict[str, bytes]) -> Path:
+    """The client's FMUs in this process's local cache, written once per content hash (worker side).
+
+    The folder is named by a SHA-256 of names and bytes, so another study with other FMUs gets another
+    folder and a worker never reads a path of the client's."""
+    digest = hashlib.sha256()
+    for n in sorted(blobs):
+        digest.update(n.encode())
+        digest.update(hashlib.sha256(blobs[n]).digest())
+    try:
+        from dask.distributed import get_worker
+
+        base = Path(get_worker().local_directory)
+    except (ImportError, ValueError):
+        import tempfile
+
+        base = Path(tempfile.gettempdir())
+    folder = base / "hydroservo-fmus" / digest.hexdigest()[:16]
+    if not (folder / "complete").exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        for n, data in blobs.items():
+            tmp = folder / f".{n}.fmu.{os.getpid()}"
+            tmp.write_bytes(data)
+            tmp.replace(folder / f"{n}.fmu")
+        (folder / "complete").write_text("ok")
+    return folder
+
+
+def _rss_mb() -> float:
+    """Resident set size of this process [MB] (Linux /proc; 0 where unknown)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
+    """One run, tried ``1 + RETRIES_PER_RUN`` times: ``{"record": ..., "csv": text, "meta": dict}``."""
     from ..catalogue import resolve_scenario
-    from ..run import simulate, write_csv
+    from ..run import csv_text, csv_meta, simulate
 
     rid = run_id(name, settings)
-    runs = Path(out) / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    resolved = resolve_scenario(name, settings)
-    result = simulate(resolved, Path(fmu_dir) if fmu_dir else None)
-    if result.error:
-        raise RuntimeError(result.error)
-    metrics = scenario_metrics(name, resolved, result)
-    write_csv(result, runs / f"{rid}.csv")
-    record = dict(id=rid, scenario=name, settings=settings, metrics=metrics, status="ok",
-                  wall_s=time.perf_counter() - t0, worker_pid=os.getpid())
-    tmp = runs / f"{rid}.json.tmp"
-    tmp.write_text(json.dumps(record, indent=1, default=float))
-    tmp.replace(runs / f"{rid}.json")                 # atomic: a half-written result never counts as done
-    return record
+    error = "not run"
+    for attempt in range(1, RETRIES_PER_RUN + 2):
+        t0 = time.perf_counter()
+        try:
+            resolved = resolve_scenario(name, settings)
+            result = simulate(resolved, fmu_dir)
+            if result.error:
+                raise RuntimeError(result.error)
+            metrics = scenario_metrics(name, resolved, result)
+        except Exception as exc:             # noqa: BLE001 -- reported with the run, the study goes on
+            error = (str(exc).splitlines() or [type(exc).__name__])[0][:300]
+            continue
+        record = dict(id=rid, scenario=name, settings=settings, metrics=metrics, status="ok",
+                      wall_s=time.perf_counter() - t0, worker_pid=os.getpid(), attempts=attempt)
+        return dict(record=record, csv=csv_text(result), meta=csv_meta(result))
+    return dict(record=dict(id=rid, scenario=name, settings=settings, metrics={}, status="failed", error=error,
+                            attempts=RETRIES_PER_RUN + 1, worker_pid=os.getpid()), csv=None, meta=None)
+
+
+def run_batch(name: str, batch: list[dict[str, Any]], blobs: dict[str, bytes]) -> dict:
+    """Run several points on a worker with the client's FMUs; return every run's record and signals and
+    the worker's pid and RSS.  Writes nothing but the local FMU cache."""
+    fmu_dir = local_fmu_dir(blobs)
+    results = [run_one(name, settings, fmu_dir) for settings in batch]
+    return dict(results=results, worker=dict(pid=os.getpid(), rss_mb=_rss_mb()))
+
+
+def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None) -> dict:
+    """One point in this process, files written into ``out`` (no cluster): for scripts and tests."""
+    from ..run import DEFAULT_FMU_DIR
+
+    res = run_one(name, settings, Path(fmu_dir or DEFAULT_FMU_DIR))
+    writer = _Writer(Path(out))
+    writer.write(res)
+    writer.close()
+    if res["record"]["status"] != "ok":
+        raise RuntimeError(res["record"]["error"])
+    return res["record"]
 
 
 # --- the points ------------------------------------------------------------------------------------------
@@ -184,10 +254,22 @@ class SweepResult:
     failed: int = 0
     wall_s: float = 0.0
     new_runs: int = 0
+    #: per worker pid: RSS [MB] after its first and after its latest batch
+    worker_rss_mb: dict[int, list[float]] = field(default_factory=dict)
 
     @property
     def runs_per_s(self) -> float:
         return self.new_runs / self.wall_s if self.wall_s > 0 else math.nan
+
+    def note_worker(self, info: dict) -> None:
+        first_last = self.worker_rss_mb.setdefault(int(info["pid"]), [info["rss_mb"], info["rss_mb"]])
+        first_last[1] = info["rss_mb"]
+
+    def memory_line(self) -> str:
+        if not self.worker_rss_mb:
+            return "worker RSS: not measured"
+        parts = [f"pid {pid} {a:.0f} -> {b:.0f} MB ({b - a:+.1f})" for pid, (a, b) in sorted(self.worker_rss_mb.items())]
+        return "worker RSS (after the first batch -> after the last): " + "; ".join(parts)
 
 
 def load_done(out: Path) -> dict[str, dict]:
@@ -202,40 +284,128 @@ def load_done(out: Path) -> dict[str, dict]:
     return done
 
 
-def write_index(out: Path, records: list[dict]) -> None:
+def _index_rows(records: list[dict]) -> tuple[list[str], list[dict]]:
     keys = sorted({k for r in records for k in r.get("settings", {})})
     mkeys = sorted({k for r in records for k in r.get("metrics", {})})
+    cols = ["id", "status", "error"] + keys + mkeys + ["wall_s", "file"]
+    rows = []
+    for r in sorted(records, key=lambda r: r["id"]):
+        s, m = r.get("settings", {}), r.get("metrics", {})
+        row = dict(id=r["id"], status=r["status"], error=r.get("error", ""))
+        row.update({k: s.get(k) for k in keys})
+        row.update({k: m.get(k) for k in mkeys})
+        row.update(wall_s=r.get("wall_s"), file=f"runs/{r['id']}.csv" if r["status"] == "ok" else "")
+        rows.append(row)
+    return cols, rows
+
+
+def write_index(out: Path, records: list[dict]) -> None:
+    """``index.csv`` and ``index.parquet`` of every record, each written atomically (batched: not per run)."""
+    cols, rows = _index_rows(records)
     tmp = out / "index.csv.tmp"
     with tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["id", "status", "error"] + keys + mkeys + ["wall_s", "file"])
-        for r in sorted(records, key=lambda r: r["id"]):
-            s, m = r.get("settings", {}), r.get("metrics", {})
-            w.writerow([r["id"], r["status"], r.get("error", "")] + [s.get(k, "") for k in keys]
-                       + [m.get(k, "") for k in mkeys] + [r.get("wall_s", ""),
-                                                          f"runs/{r['id']}.csv" if r["status"] == "ok" else ""])
+        w.writerow(cols)
+        for row in rows:
+            w.writerow(["" if row[c] is None else row[c] for c in cols])
     tmp.replace(out / "index.csv")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:                      # pragma: no cover - pyarrow is a dependency
+        return
+    columns = {}
+    for c in cols:
+        values = [row[c] for row in rows]
+        if all(v is None or isinstance(v, (int, float)) for v in values):
+            columns[c] = pa.array([None if v is None else float(v) for v in values], pa.float64())
+        else:
+            columns[c] = pa.array([None if v is None else str(v) for v in values], pa.string())
+    tmp = out / "index.parquet.tmp"
+    pq.write_table(pa.table(columns), tmp)
+    tmp.replace(out / "index.parquet")
+
+
+class _Writer:
+    """The client's side: every returned run becomes ``runs/<id>.csv``, ``.meta.json`` and, last and atomically,
+    ``runs/<id>.json`` (what resuming counts as done); one line per run is appended to ``index.jsonl``."""
+
+    def __init__(self, out: Path):
+        self.runs = out / "runs"
+        self.runs.mkdir(parents=True, exist_ok=True)
+        self.jsonl = (out / "index.jsonl").open("a")
+
+    def write(self, res: dict) -> dict:
+        rec = res["record"]
+        rid = rec["id"]
+        if rec["status"] == "ok":
+            (self.runs / f"{rid}.csv").write_text(res["csv"])
+            (self.runs / f"{rid}.meta.json").write_text(json.dumps(res["meta"], indent=1, default=float))
+            target = self.runs / f"{rid}.json"
+        else:
+            target = self.runs / f"{rid}.failed.json"
+        tmp = target.with_suffix(".tmp")
+        tmp.write_text(json.dumps(rec, indent=1, default=float))
+        tmp.replace(target)                          # atomic: a half-written result never counts as done
+        self.jsonl.write(json.dumps(rec, default=float) + "\n")
+        return rec
+
+    def close(self) -> None:
+        self.jsonl.close()
+
+
+class SweepInterrupted(Exception):
+    """Ctrl-C during a sweep: what finished is on disk, running the same sweep again resumes."""
 
 
 def make_client(workers: int | None, scheduler: str | None):
+    """A client of the given scheduler (one-line error if it is not reachable within
+    :data:`SCHEDULER_TIMEOUT_S`) or of a new local cluster of ``workers`` processes."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler), None
+        try:
+            return Client(scheduler, timeout=SCHEDULER_TIMEOUT_S), None
+        except (OSError, TimeoutError) as exc:
+            raise ScenarioError(f"cannot reach the Dask scheduler at {scheduler} within {SCHEDULER_TIMEOUT_S:g} s "
+                                f"({type(exc).__name__})") from None
     n = workers or os.cpu_count() or 1
     import logging
 
-    # failed runs are reported in the index and the summary; keep the workers' own tracebacks out of the console
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
+    import warnings
+
+    # failed runs are reported in the index and the summary; keep the workers' own tracebacks out of the console,
+    # and the scheduler's "port 8787 is already in use" (a second local cluster) too
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
+
+
+def fmu_blobs(name: str, fmu_dir: Path) -> dict[str, bytes]:
+    """The bytes of the FMUs scenario ``name`` uses, to ship to the workers."""
+    from ..catalogue import resolve_scenario
+
+    names = sorted({c.fmu for c in resolve_scenario(name, {}).system.components})
+    missing = [n for n in names if not (fmu_dir / f"{n}.fmu").exists()]
+    if missing:
+        raise ScenarioError(f"missing FMU {fmu_dir / (missing[0] + '.fmu')}; build it with: python build_fmus.py")
+    return {n: (fmu_dir / f"{n}.fmu").read_bytes() for n in names}
+
+
+def _batches(points: list[dict], n_workers: int) -> list[list[dict]]:
+    """Several runs per task (fewer round trips for short runs), still 8 tasks per worker for balance."""
+    size = max(1, min(50, math.ceil(len(points) / (8 * max(1, n_workers)))))
+    return [points[i:i + size] for i in range(0, len(points), size)]
 
 
 def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = None, scheduler: str | None = None,
               fmu_dir: Path | None = None, progress: bool = True, client=None) -> SweepResult:
-    """Run every point not yet finished in ``out``; write files as runs complete."""
-    from dask.distributed import as_completed
+    """Run every point not yet finished in ``out``; the client writes every file as runs come back.
 
+    Workers need only the installed package: the FMUs go to them once (scattered bytes, cached per content
+    hash in each worker's local directory) and every run's record and signals come back to the client."""
     from ..catalogue import resolve_scenario
     from ..run import DEFAULT_FMU_DIR, Progress
 
@@ -243,7 +413,7 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     (out / "runs").mkdir(parents=True, exist_ok=True)
     for p in points[:1]:
         resolve_scenario(name, p)            # fail fast on bad keys, before any worker starts
-    fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
+    blobs = fmu_blobs(name, Path(fmu_dir or DEFAULT_FMU_DIR))
     done = load_done(out)
     todo = [p for p in points if run_id(name, p) not in done]
     result = SweepResult(out, records=[done[run_id(name, p)] for p in points if run_id(name, p) in done],
@@ -257,26 +427,20 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     cluster = None
     if own:
         client, cluster = make_client(workers, scheduler)
-    bar = Progress(f"sweep {name}", delay=0.0) if progress else None
+    bar = Progress(f"sweep {name}", delay=0.0, total=len(todo)) if progress else None
+    writer = _Writer(out)
     t0 = time.perf_counter()
     try:
-        futures = {client.submit(run_point, name, p, str(out), str(fmu_dir), retries=1, pure=False): p for p in todo}
-        for i, fut in enumerate(as_completed(futures), start=1):
-            p = futures[fut]
-            try:
-                rec = fut.result()
-            except Exception as exc:    # the run failed twice (error, or its worker died)
-                rec = dict(id=run_id(name, p), scenario=name, settings=p, metrics={}, status="failed",
-                           error=str(exc).splitlines()[0][:300])
-                result.failed += 1
-                (out / "runs" / f"{rec['id']}.failed.json").write_text(json.dumps(rec, indent=1, default=float))
-            result.records.append(rec)
-            result.new_runs += 1
-            write_index(out, result.records)
-            if bar:
-                bar(i / len(todo))
+        _run_batches(client, name, todo, blobs, writer, result, bar)
+    except KeyboardInterrupt:
+        raise SweepInterrupted(f"interrupted: {result.new_runs} of {len(todo)} new runs finished and kept in {out}; "
+                               "run the same command again to resume") from None
     finally:
         result.wall_s = time.perf_counter() - t0
+        writer.close()
+        write_index(out, result.records)
+        if bar:
+            bar.close()
         if own:
             client.close()
             if cluster is not None:
@@ -284,11 +448,43 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     return result
 
 
+def _run_batches(client, name, todo, blobs, writer, result, bar) -> None:
+    from dask.distributed import as_completed
+
+    blob_future = client.scatter([blobs], broadcast=True, hash=False)[0]
+    n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    batches = _batches(todo, n_workers)
+    futures = {client.submit(run_batch, name, b, blob_future, retries=RETRIES_PER_BATCH, pure=False): b
+               for b in batches}
+    last_index = time.perf_counter()
+    for fut in as_completed(futures):
+        batch = futures.pop(fut)
+        try:
+            payload = fut.result()
+        except Exception as exc:             # the batch's workers died every time
+            why = (str(exc).splitlines() or [type(exc).__name__])[0][:300]
+            payload = dict(results=[dict(record=dict(id=run_id(name, p), scenario=name, settings=p, metrics={},
+                                                     status="failed", error=why), csv=None, meta=None)
+                                    for p in batch], worker=None)
+        for res in payload["results"]:
+            rec = writer.write(res)
+            result.records.append(rec)
+            result.new_runs += 1
+            result.failed += rec["status"] != "ok"
+        if payload["worker"]:
+            result.note_worker(payload["worker"])
+        if bar:
+            bar.advance(len(batch))
+        if time.perf_counter() - last_index > INDEX_EVERY_S:
+            write_index(writer.runs.parent, result.records)
+            last_index = time.perf_counter()
+
+
 # --- summary ----------------------------------------------------------------------------------------------
 def summarize(result: SweepResult, kind: str) -> str:
     ok = [r for r in result.records if r["status"] == "ok"]
     lines = [f"{len(result.records)} runs: {len(ok)} ok, {result.failed} failed, {result.skipped} already done; "
-             f"{result.new_runs} new in {result.wall_s:.1f} s = {result.runs_per_s:.2f} runs/s"]
+             f"{result.new_runs} new in {result.wall_s:.1f} s = {result.runs_per_s:.2f} runs/s", result.memory_line()]
     if not ok:
         return "\n".join(lines)
     mkeys = sorted({k for r in ok for k in r["metrics"]})
