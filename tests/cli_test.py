@@ -114,3 +114,26 @@ def test_output_in_python_and_sweep(fmu_dir, tmp_path):
     rec = res.records[0]
     assert rec["status"] == "ok"
     assert "cylinder.v_lin" in (tmp_path / "runs" / f"{rec['id']}.csv").read_text().splitlines()[0]
+
+
+def test_progress_in_a_log_is_plain_lines_and_tqdm_in_a_terminal():
+    import io
+
+    from scenarios.run import Progress
+
+    log = io.StringIO()
+    bar = Progress("study", stream=log, delay=0.0, total=50)
+    for _ in range(50):
+        bar.advance()
+    text = log.getvalue()
+    assert "\r" not in text and text.count("\n") == 10 and "100 % (50/50)" in text
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Terminal()
+    bar = Progress("run", stream=tty, delay=0.0)
+    for i in range(1, 101):
+        bar(i / 100)
+    assert "\r" in tty.getvalue() and "100%" in tty.getvalue()      # tqdm's bar, redrawn in place
