@@ -80,12 +80,18 @@ class Progress:
 
 
 def itae_response(t: np.ndarray, reference: float, omega: float) -> np.ndarray:
-    """Step response of the 3rd-order ITAE prototype (Kim & Chang eq. 37) to ``reference``."""
-    import control
+    """Step response of the 3rd-order ITAE prototype (Kim & Chang eq. 37) to ``reference``.
 
-    g = control.tf([omega ** 3], [1.0, 1.75 * omega, 2.15 * omega ** 2, omega ** 3])
-    _, y = control.step_response(g, T=t - t[0])
-    return reference * np.asarray(y)
+    ``omega^3 / (s^3 + 1.75 omega s^2 + 2.15 omega^2 s + omega^3)`` by partial fractions of ``G(s)/s`` (simple
+    poles): ``y = 1 + sum_i omega^3 / (p_i prod_{j != i} (p_i - p_j)) exp(p_i t)``.  numpy only -- importing
+    python-control here cost a sweep worker 2 s of warm-up."""
+    poles = np.roots([1.0, 1.75 * omega, 2.15 * omega ** 2, omega ** 3])
+    tau = np.asarray(t, dtype=float) - float(np.asarray(t).ravel()[0])
+    y = np.ones_like(tau, dtype=complex)
+    for i, p in enumerate(poles):
+        others = np.prod([p - q for j, q in enumerate(poles) if j != i])
+        y += omega ** 3 / (p * others) * np.exp(p * tau)
+    return reference * y.real
 
 
 def _add_derived(resolved: ResolvedScenario, result: CosimResult) -> CosimResult:

@@ -102,3 +102,17 @@ def test_inverse_transform(x):
 def test_bad_mode_is_refused():
     with pytest.raises(ParameterError, match="mode"):
         StateFeedback(default_parameters(mode=1.5))
+
+
+def test_itae_prototype_by_partial_fractions_equals_python_control():
+    """scenarios.run.itae_response (numpy partial fractions, no python-control import in workers) against
+    control.step_response of eq. (37)."""
+    import control
+
+    from scenarios.run import itae_response
+
+    t = np.linspace(0.0, 0.4, 401)
+    for omega in (5.0, 50.0):
+        g = control.tf([omega ** 3], [1.0, 1.75 * omega, 2.15 * omega ** 2, omega ** 3])
+        _, y = control.step_response(g, T=t)
+        assert np.max(np.abs(itae_response(t, 30.0, omega) - 30.0 * np.asarray(y))) < 1e-9
