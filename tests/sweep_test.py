@@ -73,7 +73,7 @@ def test_interrupted_sweep_resumes(fmu_dir, tmp_path, client):
     assert {r["id"] for r in index_rows(tmp_path)} == {run_id("force_step", p) for p in points}
 
 
-def test_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path):
+def test_unreachable_scheduler_is_one_line_within_the_timeout(fmu_dir, tmp_path):
     import subprocess
     import sys
     import time
@@ -82,7 +82,8 @@ def test_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path):
 
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "scenarios", "sweep", "force_step", "--grid", "amplitude=1:2:2",
-                          "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path), "--quiet"],
+                          "--scheduler", "tcp://127.0.0.1:9", "--fmus", str(fmu_dir), "--out", str(tmp_path),
+                          "--quiet"],
                          capture_output=True, text=True, timeout=120)
     took = time.perf_counter() - t0
     assert out.returncode == 2 and out.stdout == ""
