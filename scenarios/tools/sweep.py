@@ -379,7 +379,7 @@ def make_client(workers: int | None, scheduler: str | None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
+                               silence_logs=logging.CRITICAL, preload=["scenarios.tools.preload"])
     return Client(cluster), cluster
 
 
