@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
+from collections import deque
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -381,6 +383,11 @@ class Master:
             inst.c_get = _holding_the_gil(inst.slave._functions["fmi2GetReal"])
             inst.c_step = _holding_the_gil(inst.slave._functions["fmi2DoStep"])
             inst.in_sources = [d for _, d in inst.inputs]
+            # every input as a value slot (a signal's slot is refreshed at each step start): one C-level gather
+            slots = [d if d.__class__ is int else self.slot[f"{inst.name}.{n}"] for n, d in inst.inputs]
+            inst.n_in = len(slots)
+            inst.gather = (operator.itemgetter(*slots) if len(slots) > 1 else
+                           (lambda v, s=slots[0]: (v[s],)) if slots else None)
         # parameters
         for comp in self.system.components:
             inst = self.instances[comp.name]
@@ -514,14 +521,11 @@ class Master:
         for group, every_step in self._group_plan:
             active = group if every_step else [inst for inst in group if n % inst.k == 0]
             for inst in active:
-                self._where[0] = inst.name
-                buf = inst.in_val
-                i = 0
-                for d in inst.in_sources:
-                    buf[i] = vals[d] if d.__class__ is int else d(t)
-                    i += 1
-                if i:
-                    status = inst.c_set(inst.slave.component, inst.in_vr, i, buf)
+                if inst.n_in:
+                    self._where[0] = inst.name
+                    buf = inst.in_val
+                    buf[:] = inst.gather(vals)
+                    status = inst.c_set(inst.slave.component, inst.in_vr, inst.n_in, buf)
                     if status > 1:
                         raise FMICallException("fmi2SetReal", status)
             for inst in active:
@@ -550,8 +554,7 @@ class Master:
             status = inst.c_get(inst.slave.component, inst.out_vr, len(inst.outputs), inst.out_val)
             if status > 1:
                 raise FMICallException("fmi2GetReal", status)
-            for s, v in zip(inst.out_slots, inst.out_val):
-                vals[s] = v
+            deque(map(vals.__setitem__, inst.out_slots, inst.out_val), 0)      # the copy loop in C
 
     def _finish(self) -> None:
         """Terminate the instances and give them back to the pool (a failed one is freed)."""
