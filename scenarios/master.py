@@ -382,7 +382,6 @@ class Master:
             inst.c_set = _holding_the_gil(inst.slave._functions["fmi2SetReal"])
             inst.c_get = _holding_the_gil(inst.slave._functions["fmi2GetReal"])
             inst.c_step = _holding_the_gil(inst.slave._functions["fmi2DoStep"])
-            inst.in_sources = [d for _, d in inst.inputs]
             # every input as a value slot (a signal's slot is refreshed at each step start): one C-level gather
             slots = [d if d.__class__ is int else self.slot[f"{inst.name}.{n}"] for n, d in inst.inputs]
             inst.n_in = len(slots)
