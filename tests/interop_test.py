@@ -210,3 +210,18 @@ def test_outputs_hold_their_start_values_after_initialisation(fmu_dir, name, inp
     assert s.getReal([vr[output]])[0] == pytest.approx(expected, rel=1e-12)
     s.terminate()
     s.freeInstance()
+
+
+def test_export_records_extra_outputs_and_sends_signal_rates(fmu_dir, tmp_path):
+    """export --output adds the variable to the .ssp's connectors, and FMPy's SSP runner records it; the
+    exported sine source drives the valve's rate input (dvi_dt) as our runner does."""
+    ssp = export_ssp("force_sine", tmp_path, {"outputs": "valve.v_s", "stop_time": 0.05}, fmu_dir)
+    with zipfile.ZipFile(ssp) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert 'name="v_s"' in ssd
+    assert 'startConnector="dy_dt"' in ssd and 'endConnector="dvi_dt"' in ssd
+    got = run_fmpy_ssp(ssp, 1e-4, 0.05, ["valve.v_s", "cylinder.F"])
+    ours = simulate(resolve_scenario("force_sine", {"outputs": "valve.v_s", "stop_time": 0.05}), fmu_dir)
+    assert np.all(np.isfinite(got["valve.v_s"])) and np.ptp(got["valve.v_s"]) > 0
+    f = np.interp(ours.time, got["time"], got["cylinder.F"])
+    assert np.max(np.abs(f - ours["cylinder.F"])) < 0.02 * np.ptp(ours["cylinder.F"])
