@@ -186,7 +186,7 @@ class DoubleActingCylinder:
         fr, dfr = self.friction(v)
         fst, kst, bst = self.stop_force(y, v)
         m = self.mp + load.mass
-        acc = (self.aa * pa - self.ab * pb - fr - load.force_at(y, v) - fst) / m
+        acc = (self.aa * pa - self.ab * pb - fr - load.force_at(y, v, tau) - fst) / m
         f = np.array([dpa, dpb, v, acc, 1.0])
         j = np.zeros((5, 5))
         j[0, 0] = ka * (qa.slope(pa, tau) - self.ci) * sa
@@ -212,6 +212,7 @@ class DoubleActingCylinder:
         j[3, 1] = -self.ab / m * sb
         j[3, 2] = -(load.stiffness + kst) / m
         j[3, 3] = -(dfr + load.damping + bst) / m
+        j[3, 4] = -load.dforce_dt / m
         return f, j
 
     def step(self, x: np.ndarray, h: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort) -> np.ndarray:

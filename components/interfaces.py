@@ -121,10 +121,12 @@ class TranslationalLoadPort:
     mass: float = 0.0       #: mass moved with the piston [kg]
     y_lin: float = 0.0      #: position at which ``force`` was evaluated [m]
     v_lin: float = 0.0      #: velocity at which ``force`` was evaluated [m/s]
+    dforce_dt: float = 0.0  #: rate of the force at fixed motion (an external force ramping) [N/s]
 
-    def force_at(self, y: float, v: float) -> float:
-        """Load force without the inertial term ``m*a``."""
-        return self.force + self.stiffness * (y - self.y_lin) + self.damping * (v - self.v_lin)
+    def force_at(self, y: float, v: float, tau: float = 0.0) -> float:
+        """Load force without the inertial term ``m*a``, ``tau`` from the start of the receiver's step."""
+        return (self.force + self.stiffness * (y - self.y_lin) + self.damping * (v - self.v_lin)
+                + self.dforce_dt * tau)
 
 
 @dataclass

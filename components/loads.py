@@ -58,8 +58,9 @@ class TranslationalLoad:
         """Load force on the piston [N], positive opposing extension."""
         return self.k * (y - self.y0) + self.b * v + f_ext
 
-    def port(self, y: float, v: float, f_ext: float = 0.0) -> TranslationalLoadPort:
-        return TranslationalLoadPort(self.force(y, v, f_ext), self.k, self.b, self.m, y, v)
+    def port(self, y: float, v: float, f_ext: float = 0.0, df_ext_dt: float = 0.0) -> TranslationalLoadPort:
+        """Linearised reaction at ``(y, v)``; ``df_ext_dt`` ramps the external force over the receiver's step."""
+        return TranslationalLoadPort(self.force(y, v, f_ext), self.k, self.b, self.m, y, v, df_ext_dt)
 
 
 class RotationalLoad:

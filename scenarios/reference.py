@@ -205,8 +205,12 @@ class ChoReference(_Base):
         return fn(t) if fn is not None else 0.0
 
     def events(self):
+        """Switching instants of the external force (a step's time, a ramp's start and stop)."""
         sig = self.exp.inputs.get("load.F_ext")
-        return [float(sig.args["time"])] if sig is not None and sig.kind == "step" else []
+        if sig is None:
+            return []
+        keys = {"step": ("time",), "ramp": ("start", "stop")}.get(sig.kind, ())
+        return [float(sig.args[k]) for k in keys if k in sig.args]
 
     def atol(self):
         return np.array([1e-12, 1e-9, 1.0, 1.0, 1e-12, 1e-9])

@@ -16,10 +16,9 @@ from scenarios.run import simulate
 #: accuracy targets: max error / range of each headline signal, against the monolithic Radau run (stricter
 #: than against the same co-simulation at 1e-5 s): 0.1 % at the papers' steps and at ten times them
 TOL_DEFAULT, TOL_TEN_TIMES = 1e-3, 1e-3
-#: the one scenario that misses 0.1 % at ten times its step (measured 1.27e-3 at 1 ms): its 20 kN force step
-#: changes the chamber pressure rates at once, and the valve's spool sees the new rates one exchange step
-#: later (the cylinder publishes them at the end of its step); at the default 0.1 ms it is 1.0e-4
-TEN_TIMES_EXCEPTIONS = {"cavitation_overrunning_load": 2e-3}
+#: scenarios allowed more than 0.1 % at ten times their step: none (cavitation_overrunning_load needed 2e-3
+#: while its 20 kN arrived as a step; built up over 2 ms, with the load's force rate dF_dt, it is 5.8e-4)
+TEN_TIMES_EXCEPTIONS: dict[str, float] = {}
 
 
 def max_rel_errors(name, overrides, fmu_dir, ref_overrides=None):

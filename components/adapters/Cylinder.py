@@ -31,6 +31,7 @@ class Cylinder(Fmi2Slave):
         Var("m_load", "kg", "load mass moving with the piston", 0.0, 0.0),
         Var("y_lin", "m", "position at which F_load was evaluated"),
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
+        Var("dF_dt", "N/s", "rate of F_load at fixed motion over the step (0: held)"),
     )
     OUTPUTS = (
         Var("p_A", "Pa", "chamber-A pressure (gauge)"),
@@ -61,7 +62,8 @@ class Cylinder(Fmi2Slave):
     def _ports(self, tau_q: float = 0.0):
         qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
         qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
-        load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin)
+        load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin,
+                                     self.dF_dt)
         return qa, qb, load
 
     def advance(self, t, h):

@@ -12,6 +12,7 @@ class TranslationalLoad(Fmi2Slave):
         Var("y", "m", "piston position"),
         Var("v", "m/s", "piston velocity"),
         Var("F_ext", "N", "external force added to the load reaction"),
+        Var("dFext_dt", "N/s", "rate of F_ext over the step (0: held)"),
     )
     OUTPUTS = (
         Var("F_load", "N", "load force on the piston, positive opposing extension"),
@@ -20,6 +21,7 @@ class TranslationalLoad(Fmi2Slave):
         Var("m_load", "kg", "load mass"),
         Var("y_lin", "m", "position at which F_load was evaluated"),
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
+        Var("dF_dt", "N/s", "rate of F_load at fixed motion over the step (the external force's ramp)"),
     )
 
     def build(self, params):
@@ -27,9 +29,9 @@ class TranslationalLoad(Fmi2Slave):
         self._publish()
 
     def _publish(self):
-        port = self.physics.port(self.y, self.v, self.F_ext)
+        port = self.physics.port(self.y, self.v, self.F_ext, self.dFext_dt)
         self.F_load, self.k_load, self.b_load, self.m_load = port.force, port.stiffness, port.damping, port.mass
-        self.y_lin, self.v_lin = port.y_lin, port.v_lin
+        self.y_lin, self.v_lin, self.dF_dt = port.y_lin, port.v_lin, port.dforce_dt
 
     def advance(self, t, h):
         self._publish()
