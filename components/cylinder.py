@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from .hydraulics import ATMOSPHERE
 from .integrators import exponential_euler_step, substeps
 from .interfaces import FlowPort, TranslationalLoadPort
 from .parameters import ParamSpec, ParameterError, ParameterSet, anyreal, nonnegative, paper_parameters, positive
@@ -64,7 +65,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("cavitation", "1", "1: chamber pressures floored at the vapour pressure (mass-conserving "
                                  "cavity), 0: pure liquid", 0.0, 1.0),
     ParamSpec("vapour_pressure", "Pa", "vapour / gas-release pressure of the oil (gauge; -101325 Pa is vacuum)",
-              -101325.0, 0.0),
+              -ATMOSPHERE, 0.0),
     positive("cavitation_width", "Pa", "pressure band of the blend from the liquid law to the floor"),
     anyreal("initial_position", "m", "y at t = 0"),
     positive("max_internal_step", "s", "largest internal integration sub-step"),

@@ -149,7 +149,7 @@ class GearMotor:
         j = self.jm + load.inertia
         slope = abs(q.dq_dp)
         if q.orifice:                 # the orifice law's steepest slope, at zero drop: k / sqrt(p_tr)
-            k_open = max(abs(q.k_s), abs(q.k_t)) + max(abs(q.dks_dt), abs(q.dkt_dt)) * 1e-3
+            k_open = max(abs(q.k_s), abs(q.k_t))
             slope = max(slope, k_open / math.sqrt(q.p_tr))
         pressure_pole = self.kp * (slope + dleak)
         speed_pole = abs(self.friction_slope(w) + load.damping) / j

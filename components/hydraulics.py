@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import math
 
+#: standard atmosphere [Pa]: every pressure in the project is gauge, relative to it (vacuum = -ATMOSPHERE)
+ATMOSPHERE = 101325.0
+
 
 def orifice_flow(coefficient: float, dp: float, p_transition: float) -> tuple[float, float]:
     """Flow through a sharp-edged orifice and its slope with respect to ``dp``.

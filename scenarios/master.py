@@ -239,13 +239,12 @@ def _holding_the_gil(function):
     return proto(ctypes.cast(function, ctypes.c_void_p).value)
 
 
-def rate_companion(ref: str, variables: dict) -> str | None:
+def rate_companion(ref: str, input_names) -> str | None:
     """``instance.dX_dt`` if the FMU has that input: the rate of input ``X`` over a step (the naming of
     :mod:`components.interfaces`: ``v_i`` -> ``dvi_dt``, ``p_A`` -> ``dpA_dt``), else ``None``."""
     inst, name = _split(ref)
     rate = f"d{name.replace('_', '')}_dt"
-    v = variables.get(rate)
-    return f"{inst}.{rate}" if v is not None and v.causality == "input" else None
+    return f"{inst}.{rate}" if rate in input_names else None
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -356,7 +355,8 @@ class Master:
             self.slot[target] = len(self.slot)
             drivers[target] = fn
         for target, sig in e.inputs.items():           # an input's rate companion follows its signal
-            companion = rate_companion(target, self._instance(_split(target)[0]).file.vars)
+            variables = self._instance(_split(target)[0]).file.vars
+            companion = rate_companion(target, {n for n, v in variables.items() if v.causality == "input"})
             if companion and companion not in drivers and self.coupling != "zoh":
                 fn = make_signal_rate(sig)
                 self.signal_fns[companion] = fn

@@ -58,11 +58,7 @@ def _rate_input(resolved: ResolvedScenario, target: str) -> str | None:
     inst = target.split(".", 1)[0]
     fmu = resolved.system.component(inst).fmu
     cls = getattr(importlib.import_module(f"components.adapters.{fmu}"), fmu)
-    return rate_companion(target, {v.name: _Input() for v in cls.INPUTS})
-
-
-class _Input:
-    causality = "input"
+    return rate_companion(target, {v.name for v in cls.INPUTS})
 
 
 def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fmu_dir: Path | None = None) -> Path:
