@@ -25,6 +25,36 @@ def client():
     cluster.close()
 
 
+def _worker_callbacks(dask_worker):
+    return {k: (pc.callback_time, pc.is_running()) for k, pc in dask_worker.periodic_callbacks.items()}
+
+
+def test_preloaded_workers_leave_the_task_thread_alone(fmu_dir):
+    """The preload stops the statistical profiler and slows the monitors that take the task thread's GIL."""
+    from scenarios.tools.preload import STOPPED_WORKER_CALLBACKS, WORKER_CALLBACK_PERIODS_MS
+    from scenarios.tools.sweep import make_client
+
+    c, cluster = make_client(1, None)
+    try:
+        (callbacks,) = c.run(_worker_callbacks).values()
+    finally:
+        c.close()
+        cluster.close()
+    assert not set(STOPPED_WORKER_CALLBACKS) & set(callbacks)
+    for key, period in WORKER_CALLBACK_PERIODS_MS.items():
+        assert callbacks[key][0] >= period and callbacks[key][1], key
+
+
+def test_the_fmu_cache_hashes_each_study_once(tmp_path):
+    from scenarios.tools import sweep
+
+    blobs = {"A": b"one", "B": b"two"}
+    first = sweep.local_fmu_dir(blobs)
+    assert sweep.local_fmu_dir(blobs) == first and (first / "A.fmu").read_bytes() == b"one"
+    other = sweep.local_fmu_dir({"A": b"one", "B": b"three"})            # other bytes, other folder
+    assert other != first and (other / "B.fmu").read_bytes() == b"three"
+
+
 def index_rows(out):
     with (out / "index.csv").open() as fh:
         return list(csv.DictReader(fh))

@@ -145,17 +145,33 @@ def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: in
     return lines
 
 
+def serial_runs_per_s(points: list[dict], fmu_dir: Path | None = None, name: str = "velocity_step") -> float:
+    """Runs per second of the same points run one after another in this process (instances warm): the
+    baseline a cluster's throughput is divided by."""
+    from .sweep import run_one
+    from ..run import DEFAULT_FMU_DIR
+
+    folder = Path(fmu_dir or DEFAULT_FMU_DIR)
+    run_one(name, points[0], folder)                        # instantiation and imports are not counted
+    t0 = time.perf_counter()
+    for p in points[1:]:
+        run_one(name, p, folder)
+    return (len(points) - 1) / (time.perf_counter() - t0)
+
+
 def bench_sweep(runs: int = 200, fmu_dir: Path | None = None, workers: tuple[int, ...] = (1, 2),
                 stop_time: float = 0.02) -> list[str]:
     """Throughput of a ``runs``-point sweep (velocity_step, ``stop_time`` each) on 1 and on 2 local workers,
-    with each worker's RSS growth; cluster start-up is not counted."""
+    with each worker's RSS growth; cluster start-up is not counted.  Each rate is also given as a ratio to
+    the same runs in this process, one after another (``per_serial``: 1.0 per worker is the ideal)."""
     import tempfile
 
     from .sweep import make_client, run_sweep
 
     points = [dict(stop_time=stop_time, reference=10.0 + 0.5 * i) for i in range(runs)]
+    serial = serial_runs_per_s(points[:max(2, runs // 4)], fmu_dir)
     rates = {}
-    lines = []
+    lines = [f"serial_{stop_time:g}s_runs_in_this_process: runs_per_s={serial:.2f}"]
     for n in workers:
         client, cluster = make_client(n, None)
         try:
@@ -167,7 +183,8 @@ def bench_sweep(runs: int = 200, fmu_dir: Path | None = None, workers: tuple[int
         rates[n] = res.runs_per_s
         growth = max((b - a for a, b in res.worker_rss_mb.values()), default=float("nan"))
         lines.append(f"sweep_{runs}_runs_of_{stop_time:g}s_{n}_workers: runs_per_s={res.runs_per_s:.2f} "
-                     f"wall_s={res.wall_s:.1f} worker_rss_growth_mb={growth:.1f}")
+                     f"per_serial={res.runs_per_s / serial:.2f} wall_s={res.wall_s:.1f} "
+                     f"worker_rss_growth_mb={growth:.1f}")
     if 1 in rates and len(rates) > 1:
         top = max(workers)
         lines.append(f"sweep_speedup_{top}_vs_1_workers: {rates[top] / rates[1]:.2f}")

@@ -13,5 +13,28 @@ import scenarios.run  # noqa: F401
 import scenarios.tools.sweep  # noqa: F401
 
 
+#: A run's co-simulation is a long stretch of Python on the worker's task thread.  Every time the worker's
+#: event-loop thread wakes, it takes the GIL from that thread, and its system and memory monitors read /proc
+#: files, dropping and retaking the GIL for each read: about 500 forced GIL hand-overs per 100 runs here, which
+#: made each run 60 % slower in a worker than in a plain process (28 ms against 16.5 ms median, velocity_step
+#: of 0.02 s).  A worker started with this preload samples less often (periods in ms below; Dask's defaults
+#: are 20, 100 and 500 ms) and runs without the statistical profiler, which samples the task thread's stack
+#: every 10 ms.  Memory limits are still enforced, once a second; the dashboard shows no per-task profile.
+WORKER_CALLBACK_PERIODS_MS = {"tick": 1000.0, "memory_monitor": 1000.0, "monitor": 5000.0}
+STOPPED_WORKER_CALLBACKS = ("profile", "profile-cycle")
+
+
 def dask_setup(worker=None):
-    """Dask's preload hook (the imports above are the work)."""
+    """Dask's preload hook: the imports above, and a worker that leaves its task thread alone
+    (:data:`WORKER_CALLBACK_PERIODS_MS`, :data:`STOPPED_WORKER_CALLBACKS`)."""
+    callbacks = getattr(worker, "periodic_callbacks", None)
+    if not callbacks:
+        return
+    for key in STOPPED_WORKER_CALLBACKS:
+        callback = callbacks.pop(key, None)
+        if callback is not None:
+            callback.stop()
+    for key, period_ms in WORKER_CALLBACK_PERIODS_MS.items():
+        callback = callbacks.get(key)
+        if callback is not None:
+            callback.callback_time = max(callback.callback_time, period_ms)

@@ -92,6 +92,21 @@ def local_fmu_dir(blobs: dict[str, bytes]) -> Path:
 
     The folder is named by a SHA-256 of names and bytes, so another study with other FMUs gets another
     folder and a worker never reads a path of the client's."""
+    seen = _LOCAL_DIRS.get(id(blobs))
+    if seen is not None and seen[0] is blobs and (seen[1] / "complete").exists():   # the last task's bytes
+        return seen[1]
+    folder = _write_local_fmus(blobs)
+    _LOCAL_DIRS.clear()                              # one study at a time: keep no older bytes alive
+    _LOCAL_DIRS[id(blobs)] = (blobs, folder)
+    return folder
+
+
+#: the last study's scattered FMU bytes and their folder: hashing 5 MB of FMUs for every batch cost about
+#: 15 ms a task, more than a short run
+_LOCAL_DIRS: dict[int, tuple[dict, Path]] = {}
+
+
+def _write_local_fmus(blobs: dict[str, bytes]) -> Path:
     digest = hashlib.sha256()
     for n in sorted(blobs):
         digest.update(n.encode())
@@ -395,7 +410,11 @@ def fmu_blobs(name: str, fmu_dir: Path) -> dict[str, bytes]:
 
 
 def _batches(points: list[dict], n_workers: int) -> list[list[dict]]:
-    """Several runs per task (fewer round trips for short runs), still 8 tasks per worker for balance."""
+    """Several runs per task (fewer round trips for short runs), still 8 tasks per worker for balance.
+
+    Shrinking batches towards the end (guided self-scheduling) was tried and was slower (62-70 against
+    84-99 runs/s for 200 runs of 0.02 s): each task's result waits for a scheduler round trip through the
+    busy client process before the worker gets its next task."""
     size = max(1, min(50, math.ceil(len(points) / (8 * max(1, n_workers)))))
     return [points[i:i + size] for i in range(0, len(points), size)]
 
