@@ -1,6 +1,8 @@
 """Build every FMU of the project into ``fmus/`` (or ``--dest``).
 
-    python build_fmus.py [--dest DIR] [NAME ...]
+    python build_fmus.py [--dest DIR] [--fmi 2|3] [NAME ...]
+
+builds FMI 2.0 FMUs into ``fmus/`` and FMI 3.0 FMUs into ``fmus/fmi3/`` (``--fmi`` one edition only).
 
 Each adapter in ``components/adapters/<NAME>.py`` is packaged by pythonfmu
 together with the whole ``components`` package (physics core and parameter
@@ -39,6 +41,8 @@ if str(ROOT) not in sys.path:
 from components.adapters import FMU_NAMES  # noqa: E402
 
 DEFAULT_DEST = ROOT / "fmus"
+#: the FMI 3.0 edition goes into this folder of the destination
+FMI3_SUBDIR = "fmi3"
 
 #: SI base-unit exponents of the units used by the FMUs (kg, m, s, A)
 BASE_UNITS: dict[str, dict[str, int]] = {
@@ -59,8 +63,10 @@ def _fmt(x: float) -> str:
 
 
 def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> bytes:
-    """Add units, limits, UnitDefinitions and ModelStructure dependencies."""
+    """Add units, limits, UnitDefinitions and ModelStructure dependencies (FMI 2.0 or 3.0)."""
     root = ET.fromstring(xml_bytes)
+    if root.get("fmiVersion", "").startswith("3"):
+        return _complete_fmi3(root, table)
     variables = root.find("ModelVariables")
     units_used: list[str] = []
     outputs: list[int] = []
@@ -86,12 +92,7 @@ def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> byte
             outputs.append(index)
 
     if units_used:
-        unit_defs = ET.Element("UnitDefinitions")
-        for unit in units_used:
-            u = ET.SubElement(unit_defs, "Unit", name=unit)
-            exps = BASE_UNITS.get(unit)
-            if exps is not None:
-                ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in exps.items()})
+        unit_defs = _unit_definitions(units_used)
         # UnitDefinitions come right after CoSimulation/ModelExchange (FMI 2.0 schema order)
         children = list(root)
         pos = next(i for i, c in enumerate(children) if c.tag in ("CoSimulation", "ModelExchange")) + 1
@@ -113,25 +114,82 @@ def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> byte
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
+def _unit_definitions(units_used: list[str]) -> ET.Element:
+    unit_defs = ET.Element("UnitDefinitions")
+    for unit in units_used:
+        u = ET.SubElement(unit_defs, "Unit", name=unit)
+        exps = BASE_UNITS.get(unit)
+        if exps is not None:
+            ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in exps.items()})
+    return unit_defs
+
+
+def _complete_fmi3(root: ET.Element, table: dict[str, dict]) -> bytes:
+    """The FMI 3.0 version of :func:`complete_model_description`: the same table, written on Float64
+    variables; outputs without direct feedthrough (``dependencies=""``); the state capabilities declared."""
+    units_used: list[str] = []
+    outputs: list[str] = []
+    for var in root.find("ModelVariables"):
+        info = table.get(var.get("name"))
+        if info is None or var.tag != "Float64":
+            continue
+        unit = info["unit"]
+        if unit and "unit" not in unit and "^" not in unit:
+            var.set("unit", unit)
+            if unit not in units_used:
+                units_used.append(unit)
+        elif unit:
+            var.set("description", f"{var.get('description', '')} [{unit}]".strip())
+        if info.get("min") is not None:
+            var.set("min", _fmt(info["min"]))
+        if info.get("max") is not None:
+            var.set("max", _fmt(info["max"]))
+        if info["causality"] == "output":
+            outputs.append(var.get("valueReference"))
+    cosim = root.find("CoSimulation")
+    for option in ("canGetAndSetFMUState", "canSerializeFMUState", "canHandleVariableCommunicationStepSize"):
+        cosim.set(option, "true")
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    if units_used:
+        children = list(root)
+        pos = next(i for i, c in enumerate(children) if c.tag in ("CoSimulation", "ModelExchange")) + 1
+        root.insert(pos, _unit_definitions(units_used))
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    for vr in outputs:
+        # outputs are evaluated at the end of doStep from the FMU's state and the inputs held during
+        # that step: no direct feedthrough from the current inputs
+        ET.SubElement(structure, "Output", valueReference=vr, dependencies="")
+    for vr in outputs:
+        ET.SubElement(structure, "InitialUnknown", valueReference=vr)
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
 GUARD_SOURCE = ROOT / "components" / "native" / "fmi2_guard.c"
+GUARD3_SOURCE = ROOT / "components" / "native" / "fmi3_guard.c"
 PYTHONFMU_LIB = "pythonfmu-export.so"
+PYTHONFMU3_LIB = "pythonfmu3-export.so"
 
 
-def compile_guard(workdir: Path) -> Path | None:
-    """Compile the fmi2Error guard layer (components/native/fmi2_guard.c); None if no C compiler."""
+def compile_guard(workdir: Path, fmi: int = 2) -> Path | None:
+    """Compile the error guard layer (components/native/fmi<fmi>_guard.c); None if no C compiler."""
     import fmpy
 
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None or not sys.platform.startswith("linux"):
         return None
-    out = workdir / "fmi2_guard.so"
+    out = workdir / f"fmi{fmi}_guard.so"
     include = Path(fmpy.__file__).parent / "c-code"
     import subprocess
 
-    proc = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-o", str(out), str(GUARD_SOURCE), f"-I{include}", "-ldl", "-lpthread"],
-                          capture_output=True, text=True)
+    source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
+    proc = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-o", str(out), str(source), f"-I{include}", "-ldl",
+                           "-lpthread"], capture_output=True, text=True)
     if proc.returncode != 0:
-        print(f"warning: could not compile the fmi2Error guard ({proc.stderr.strip()[:200]}); "
+        print(f"warning: could not compile the fmi{fmi}Error guard ({proc.stderr.strip()[:200]}); "
               f"FMUs keep pythonfmu's plain binary", file=sys.stderr)
         return None
     return out
@@ -144,6 +202,37 @@ PYTHONFMU_RUNTIME_INIT = (
     "from .enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability\n"
     "from .fmi2slave import Fmi2Slave\n"
     "from .variables import Boolean, Integer, Real, String\n")
+
+#: pythonfmu3's runtime modules, bundled inside an FMI 3.0 build's package under ``_pythonfmu3``
+PYTHONFMU3_RUNTIME = ("enums.py", "fmi3slave.py", "variables.py", "variable_types.py", "unit.py", "logmsg.py",
+                      "default_experiment.py", "cosimulation.py", "modelexchange.py", "_version.py")
+PYTHONFMU3_RUNTIME_INIT = (
+    '"""pythonfmu3\'s runtime, bundled with this FMU build so that it runs whatever pythonfmu3 the host has."""\n'
+    "from .enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variability\n"
+    "from .fmi3slave import Fmi3Slave, Fmi3StepResult\n"
+    "from .variables import Float64\n")
+
+BOOTSTRAP3 = '''"""Entry point of the HydroServo FMI 3.0 FMU {name} (generated by build_fmus.py).
+
+pythonfmu3 imports this file by its name, which is unique to this build, and takes the class below; it
+comes from the FMU's own copy of the project's code (package ``{package}`` in this resources folder, named
+by the hash of its content, with the FMI 3.0 marker that makes the adapters derive from the bundled
+pythonfmu3 runtime).  Every adapter of the package is imported here, so a host may delete the extraction
+folder after the first instantiation.
+"""
+import importlib as _importlib
+
+from {package}.adapters import FMU_NAMES as _FMU_NAMES
+
+for _fmu in _FMU_NAMES:
+    _importlib.import_module("{package}.adapters." + _fmu)
+
+from {package}.adapters.{name} import {name} as Fmi3Slave  # noqa: E402
+
+
+class {name}(Fmi3Slave):
+    pass
+'''
 
 BOOTSTRAP = '''"""Entry point of the HydroServo FMU {name} (generated by build_fmus.py).
 
@@ -197,7 +286,17 @@ def pythonfmu_runtime() -> dict[str, bytes]:
     return files
 
 
-def bundle_package(workdir: Path, guarded: bool) -> tuple[str, Path]:
+def pythonfmu3_runtime() -> dict[str, bytes]:
+    """pythonfmu3's runtime files as they go into an FMI 3.0 build's package."""
+    import pythonfmu3
+
+    folder = Path(pythonfmu3.__file__).parent
+    files = {f"_pythonfmu3/{m}": (folder / m).read_bytes() for m in PYTHONFMU3_RUNTIME}
+    files["_pythonfmu3/__init__.py"] = PYTHONFMU3_RUNTIME_INIT.encode()
+    return files
+
+
+def bundle_package(workdir: Path, guarded: bool, fmi: int = 2) -> tuple[str, Path]:
     """Copy ``components`` (sources, parameter files) into ``workdir/hydroservo_<hash>``.
 
     The hash is the SHA-256 of the package's content together with pythonfmu's runtime
@@ -207,13 +306,16 @@ def bundle_package(workdir: Path, guarded: bool) -> tuple[str, Path]:
     """
     import hashlib
 
-    staging = workdir / "package"
+    from components.adapters.base import FMI3_MARKER, GUARD_MARKER
+
+    staging = workdir / f"package{fmi}"
     shutil.copytree(ROOT / "components", staging, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
     if guarded:
-        from components.adapters.base import GUARD_MARKER
-        (staging / GUARD_MARKER).write_text("fmi2_guard.c is in front of pythonfmu's library\n")
+        (staging / GUARD_MARKER).write_text(f"fmi{fmi}_guard.c is in front of pythonfmu's library\n")
+    if fmi == 3:
+        (staging / FMI3_MARKER).write_text("FMI 3.0 build: the adapters derive from _pythonfmu3\n")
     files = {p.relative_to(staging).as_posix(): p.read_bytes() for p in staging.rglob("*") if p.is_file()}
-    files.update(pythonfmu_runtime())
+    files.update(pythonfmu3_runtime() if fmi == 3 else pythonfmu_runtime())
     digest = hashlib.sha256()
     for rel in sorted(files):
         digest.update(rel.encode() + b"\0" + files[rel] + b"\0")
@@ -234,43 +336,51 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, pa
     """
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        fmi3 = b'fmiVersion="3.0"' in zin.read("modelDescription.xml")
+        platform, lib = ("binaries/x86_64-linux/", PYTHONFMU3_LIB) if fmi3 else ("binaries/linux64/", PYTHONFMU_LIB)
         for item in zin.infolist():
-            if item.filename.startswith("resources/pythonfmu/"):
+            if item.filename.startswith(("resources/pythonfmu/", "resources/pythonfmu3/")):
                 continue
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = complete_model_description(data, table)
-            if guard is not None and item.filename.startswith("binaries/linux64/") and item.filename.endswith(".so"):
-                zout.writestr("binaries/linux64/" + PYTHONFMU_LIB, data)
+            if guard is not None and item.filename.startswith(platform) and item.filename.endswith(".so"):
+                zout.writestr(platform + lib, data)
                 zout.write(guard, item.filename)
                 continue
             zout.writestr(item, data)
         if package:
-            for rel, data in pythonfmu_runtime().items():
+            for rel, data in (pythonfmu3_runtime() if fmi3 else pythonfmu_runtime()).items():
                 zout.writestr(f"resources/{package}/{rel}", data)
     tmp.replace(fmu)
 
 
-def build_one(name: str, dest: Path, guard: Path | None = None, package: tuple[str, Path] | None = None) -> Path:
-    """Build ``dest/<name>.fmu`` from ``components/adapters/<name>.py``.
+def build_one(name: str, dest: Path, guard: Path | None = None, package: tuple[str, Path] | None = None,
+              fmi: int = 2) -> Path:
+    """Build ``dest/<name>.fmu`` (FMI ``fmi``: 2 or 3) from ``components/adapters/<name>.py``.
 
-    ``package`` is the bundled code from :func:`bundle_package` (made here when not given).
+    ``package`` is the bundled code from :func:`bundle_package` (made here when not given).  Both
+    editions come from the same adapter and the same variable table.
     """
-    from pythonfmu.builder import FmuBuilder
-
     script = ROOT / "components" / "adapters" / f"{name}.py"
     if not script.exists():
         raise SystemExit(f"unknown FMU {name!r}; valid: {', '.join(FMU_NAMES)}")
     module = importlib.import_module(f"components.adapters.{name}")
     table = getattr(module, name).variable_table()
+    if fmi == 3:
+        from pythonfmu3.builder import FmuBuilder
+        table[getattr(module, name).independent_name()] = dict(unit="s", min=None, max=None, causality="independent")
+        options = dict(canGetAndSetFMUState=True, canSerializeFMUState=True)
+    else:
+        from pythonfmu.builder import FmuBuilder
+        options = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="hydroservo_build_") as tmp:
-        package_name, package_dir = package or bundle_package(Path(tmp), guard is not None)
+        package_name, package_dir = package or bundle_package(Path(tmp), guard is not None, fmi)
         # beside the package: pythonfmu's builder imports the script from its folder
         entry = package_dir.parent / f"{package_name}_{name}.py"
-        entry.write_text(BOOTSTRAP.format(name=name, package=package_name))
-        fmu = FmuBuilder.build_FMU(entry, dest=dest, project_files=[package_dir],
-                                   canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        entry.write_text((BOOTSTRAP3 if fmi == 3 else BOOTSTRAP).format(name=name, package=package_name))
+        fmu = FmuBuilder.build_FMU(entry, dest=dest, project_files=[package_dir], **options)
         if str(entry.parent) in sys.path:   # pythonfmu's builder leaves the script folder in sys.path
             sys.path.remove(str(entry.parent))
     fmu = Path(fmu)
@@ -297,19 +407,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default: all of {', '.join(FMU_NAMES)})")
     parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="output folder (default: fmus/)")
+    parser.add_argument("--fmi", type=int, choices=(2, 3), help="build one edition only: FMI 2.0 into DEST, "
+                        f"FMI 3.0 into DEST/{FMI3_SUBDIR} (default: both)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.add_argument("--markdown", action="store_true", help="print the FMUs' variable tables (README) and exit")
     args = parser.parse_args(argv)
     if args.markdown:
         print(variables_markdown())
         return 0
-    with tempfile.TemporaryDirectory(prefix="hydroservo_guard_") as tmp:
-        guard = compile_guard(Path(tmp))
-        package = bundle_package(Path(tmp), guard is not None)
-        for name in args.names or FMU_NAMES:
-            fmu = build_one(name, args.dest, guard, package)
-            if not args.quiet:
-                print(f"built {fmu}" + ("" if guard else " (without the fmi2Error guard)"))
+    for fmi in (args.fmi,) if args.fmi else (2, 3):
+        dest = args.dest if fmi == 2 else args.dest / FMI3_SUBDIR
+        with tempfile.TemporaryDirectory(prefix=f"hydroservo_guard{fmi}_") as tmp:
+            guard = compile_guard(Path(tmp), fmi)
+            package = bundle_package(Path(tmp), guard is not None, fmi)
+            for name in args.names or FMU_NAMES:
+                fmu = build_one(name, dest, guard, package, fmi)
+                if not args.quiet:
+                    print(f"built {fmu}" + ("" if guard else f" (without the fmi{fmi}Error guard)"))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Co-simulation master on FMPy's ``FMU2Slave`` API.
+"""Co-simulation master for FMI 2.0 and 3.0 co-simulation FMUs (FMPy underneath, :mod:`scenarios.instances`).
 
 Fixed communication step ``H`` for the plant, multi-rate for slower
 components (an instance whose step is an integer multiple ``k*H`` is stepped
@@ -20,7 +20,6 @@ instance, the FMI function and the FMU's log messages.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import operator
 from collections import deque
@@ -30,11 +29,10 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2True, fmi2ValueReference)
+from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 
+from .instances import POOL, FMUFile, Instance, InstancePool  # noqa: F401 (POOL, InstancePool: the API)
 from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal, make_signal_rate
 
@@ -49,34 +47,6 @@ COUPLINGS = ("interface_jacobian", "zoh")
 MAX_STEPS = 10_000_000
 #: most rows one run may record (each row holds every recorded signal; 2e6 rows of 10 signals = 160 MB)
 MAX_ROWS = 2_000_000
-STATUS_LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
-
-_libc = ctypes.CDLL(None)
-_libc.calloc.restype = ctypes.c_void_p
-_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
-_libc.free.argtypes = [ctypes.c_void_p]
-
-
-class _FMUFile:
-    """A model description and its extraction directory, shared by all instances in the process."""
-
-    _cache: dict[Path, "_FMUFile"] = {}
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.md = read_model_description(str(path), validate=False)
-        self.dir = extract(str(path))
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.mtime = path.stat().st_mtime
-
-    @classmethod
-    def get(cls, path: Path) -> "_FMUFile":
-        path = path.resolve()
-        hit = cls._cache.get(path)
-        if hit is None or hit.mtime != path.stat().st_mtime:
-            hit = cls._cache[path] = cls(path)
-        return hit
-
 
 @dataclass
 class CosimResult:
@@ -109,109 +79,6 @@ class CosimResult:
         return self.signals["time"]
 
 
-class _Instance:
-    """One FMU instance: FMPy's slave, its callbacks and the master's buffers for it."""
-
-    def __init__(self, name: str, file: _FMUFile):
-        self.name = name
-        self.file = file
-        self.messages: list[str] = []
-        self.slave = FMU2Slave(guid=file.md.guid, unzipDirectory=file.dir,
-                               modelIdentifier=file.md.coSimulation.modelIdentifier, instanceName=name)
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_libc.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_libc.free)
-        self.instantiated = False
-        self.failed = False
-        self.key = InstancePool.key(file, name)
-        self.k = 1          # steps every k-th plant step
-        self.inputs: list[tuple[str, int | Callable[[float], float]]] = []
-        self.outputs: list[str] = []
-
-    def _log(self, env, instance_name, status, category, message):
-        text = message.decode("utf-8", "replace") if message else ""
-        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
-        self.messages.append(f"[{label}] {text}")
-        del self.messages[:-20]
-
-    def start(self) -> None:
-        """Instantiate, or reset an instance kept from an earlier run."""
-        if self.instantiated:
-            self.slave.reset()
-        else:
-            self.slave.instantiate(callbacks=self.callbacks, loggingOn=True)
-            self.instantiated = True
-        self.messages.clear()
-
-    def release(self) -> None:
-        """Free (the master has terminated it, unless it failed: then FMI allows only fmi2FreeInstance)."""
-        if not self.instantiated:
-            return
-        try:
-            self.slave.freeInstance()
-        except Exception:
-            pass
-        self.instantiated = False
-
-    def var(self, name: str, causalities: tuple[str, ...]):
-        v = self.file.vars.get(name)
-        if v is None or v.causality not in causalities:
-            valid = sorted(n for n, x in self.file.vars.items() if x.causality in causalities)
-            kind = "/".join(causalities)
-            raise ScenarioError(f"{self.name} ({self.file.md.modelName}) has no {kind} {name!r}; "
-                                f"valid: {', '.join(valid)}")
-        return v
-
-
-class InstancePool:
-    """Instances kept between runs in one process, reset instead of freed and instantiated again.
-
-    A run takes an instance of the same FMU file (path and modification time) and instance name if
-    one is free, and gives it back, terminated, when it ends without error; the next run resets it
-    (fmi2Reset: the state of a fresh instance, parameters set again).  ``limit`` instances are kept
-    per key.  ``enabled = False`` makes every run instantiate and free (the bench's baseline).
-    """
-
-    def __init__(self, limit: int = 4):
-        self.limit = limit
-        self.enabled = True
-        self._free: dict[tuple, list[_Instance]] = {}
-
-    @staticmethod
-    def key(file: _FMUFile, name: str) -> tuple:
-        """What a kept instance is matched on: the FMU file (path, modification time) and instance name."""
-        return (file.path, file.mtime, name)
-
-    def take(self, name: str, file: _FMUFile) -> _Instance:
-        free = self._free.get(self.key(file, name)) if self.enabled else None
-        if not free:
-            return _Instance(name, file)
-        inst = free.pop()
-        inst.k, inst.failed = 1, False        # what the new run's plan sets again
-        inst.messages.clear()
-        return inst
-
-    def give_back(self, inst: _Instance) -> None:
-        """Keep ``inst`` (instantiated, terminated) for the next run, or free it."""
-        free = self._free.setdefault(inst.key, [])
-        if self.enabled and not inst.failed and len(free) < self.limit:
-            free.append(inst)
-            return
-        inst.release()
-
-    def clear(self) -> None:
-        """Free every kept instance."""
-        for free in self._free.values():
-            for inst in free:
-                inst.release()
-        self._free.clear()
-
-
-#: the process's instance pool (sweep workers keep their instances between runs through it)
-POOL = InstancePool()
-
-
 def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: dict, driven: set[str] = frozenset()
                    ) -> list[str]:
     """``outputs`` with ``"all"`` replaced by every output of every instance and every input that a
@@ -226,17 +93,6 @@ def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: di
             if v.causality == "output" or (v.causality == "input" and ref in connected):
                 every.append(ref)
     return list(dict.fromkeys([o for o in outputs if o != "all"] + every))
-
-
-def _holding_the_gil(function):
-    """The same C function, called without releasing the GIL.
-
-    FMPy loads FMUs with ``ctypes.CDLL``, whose calls release the GIL. A Python FMU (pythonfmu) takes it back
-    at once, so every call is a GIL hand-off, and any other thread in the process can win it: a Dask
-    worker's event loop made short runs 50 % slower. ``PYFUNCTYPE`` keeps the GIL; pythonfmu's
-    ``PyGILState_Ensure`` is re-entrant, and a C FMU simply runs."""
-    proto = ctypes.PYFUNCTYPE(function.restype, *function.argtypes)
-    return proto(ctypes.cast(function, ctypes.c_void_p).value)
 
 
 def rate_companion(ref: str, input_names) -> str | None:
@@ -274,14 +130,14 @@ class Master:
         self.system, self.experiment, self.coupling = system, experiment, coupling
         self.fmu_dir = Path(fmu_dir)
         self._check_experiment()
-        self.instances: dict[str, _Instance] = {}
+        self.instances: dict[str, Instance] = {}
         for comp in system.components:
             path = self.fmu_dir / f"{comp.fmu}.fmu"
             if not path.exists():
                 raise ScenarioError(f"missing FMU {path} for component {comp.name!r}; "
                                     f"build it with: python build_fmus.py")
             try:
-                file = _FMUFile.get(path)
+                file = FMUFile.get(path)
             except Exception as exc:  # a corrupt or foreign file
                 raise ScenarioError(f"invalid FMU {path}: {exc}") from None
             self.instances[comp.name] = POOL.take(comp.name, file)
@@ -319,7 +175,7 @@ class Master:
             if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
                 raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")
 
-    def _instance(self, name: str) -> _Instance:
+    def _instance(self, name: str) -> Instance:
         inst = self.instances.get(name)
         if inst is None:
             raise ScenarioError(f"unknown component {name!r}; valid: {', '.join(self.instances)}")
@@ -378,10 +234,7 @@ class Master:
                                                                     for n, _ in [(o, 0) for o in inst.outputs]])
             inst.out_val = (fmi2Real * len(inst.outputs))()
             inst.out_slots = [self.slot[f"{inst.name}.{o}"] for o in inst.outputs]
-            # FMPy's typed ctypes functions, called directly: the status is checked here
-            inst.c_set = _holding_the_gil(inst.slave._functions["fmi2SetReal"])
-            inst.c_get = _holding_the_gil(inst.slave._functions["fmi2GetReal"])
-            inst.c_step = _holding_the_gil(inst.slave._functions["fmi2DoStep"])
+            inst.bind()
             # every input as a value slot (a signal's slot is refreshed at each step start): one C-level gather
             slots = [d if d.__class__ is int else self.slot[f"{inst.name}.{n}"] for n, d in inst.inputs]
             inst.n_in = len(slots)
@@ -482,15 +335,14 @@ class Master:
         for comp in self.system.components:
             inst = self.instances[comp.name]
             self._where[0] = inst.name
-            inst.slave.setupExperiment(startTime=t0)
-            inst.slave.enterInitializationMode()
+            inst.enter_initialization(t0)
             if comp.parameters:
                 vrs = [inst.file.vars[p].valueReference for p in comp.parameters]
-                inst.slave.setReal(vrs, [float(x) for x in comp.parameters.values()])
+                inst.set_real(vrs, [float(x) for x in comp.parameters.values()])
             sig_inputs = [(n, d) for n, d in inst.inputs if callable(d)]
             if sig_inputs:
-                inst.slave.setReal([inst.file.vars[n].valueReference for n, _ in sig_inputs],
-                                   [d(t0) for _, d in sig_inputs])
+                inst.set_real([inst.file.vars[n].valueReference for n, _ in sig_inputs],
+                              [d(t0) for _, d in sig_inputs])
         for target, fn in self.signal_fns.items():
             vals[self.slot[target]] = fn(t0)
         # leave initialisation against the execution order, each group with its connected inputs set
@@ -503,10 +355,10 @@ class Master:
                 known = [(vr, vals[d]) for (name, d), vr in zip(inst.inputs, inst.in_vr)
                          if d.__class__ is int and d in ready]
                 if known:
-                    inst.slave.setReal([vr for vr, _ in known], [v for _, v in known])
+                    inst.set_real([vr for vr, _ in known], [v for _, v in known])
             for inst in group:
                 self._where[0] = inst.name
-                inst.slave.exitInitializationMode()
+                inst.exit_initialization()
                 self._read(inst, vals)
             ready.update(slot for inst in group for slot in inst.out_slots)
 
@@ -526,13 +378,13 @@ class Master:
                     buf[:] = inst.gather(vals)
                     status = inst.c_set(inst.slave.component, inst.in_vr, inst.n_in, buf)
                     if status > 1:
-                        raise FMICallException("fmi2SetReal", status)
+                        raise FMICallException(inst.function_names[0], status)
             for inst in active:
                 self._where[0] = inst.name
                 hi = grid[n + inst.k if n + inst.k < n_steps else n_steps] - t
                 status = inst.c_step(inst.slave.component, t, hi, fmi2True)
                 if status > 1:
-                    raise FMICallException("fmi2DoStep", status)
+                    raise FMICallException(inst.function_names[1], status)
             for inst in active:
                 self._where[0] = inst.name
                 self._read(inst, vals)
@@ -548,11 +400,11 @@ class Master:
             reason = errors[0][len("[error] "):] if errors else "; ".join(inst.messages[-2:])
         return f"{current} failed at t = {t:.9g} s in {exc.function}" + (f": {reason}" if reason else "")
 
-    def _read(self, inst: _Instance, vals: list[float]) -> None:
+    def _read(self, inst: Instance, vals: list[float]) -> None:
         if inst.outputs:
             status = inst.c_get(inst.slave.component, inst.out_vr, len(inst.outputs), inst.out_val)
             if status > 1:
-                raise FMICallException("fmi2GetReal", status)
+                raise FMICallException(inst.function_names[2], status)
             deque(map(vals.__setitem__, inst.out_slots, inst.out_val), 0)      # the copy loop in C
 
     def _finish(self) -> None:
@@ -560,7 +412,7 @@ class Master:
         for inst in self.instances.values():
             if inst.instantiated and not inst.failed:
                 try:
-                    inst.slave.terminate()
+                    inst.terminate()
                 except Exception:
                     inst.failed = True
             if inst.instantiated:

@@ -29,11 +29,29 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-try:  # inside an FMU: the copy of pythonfmu's runtime bundled with this build (see build_fmus.py)
-    from .._pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Status, Fmi2Variability, Real
-except ImportError:  # the source tree: the installed pythonfmu
-    from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-    from pythonfmu.enums import Fmi2Status
+#: file in the bundled package that makes it an FMI 3.0 build: the adapters then derive from pythonfmu3's
+#: runtime bundled beside it (``_pythonfmu3``); without it (FMI 2.0 builds, the source tree) from pythonfmu's
+FMI3_MARKER = "hydroservo_fmi3"
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FMI_VERSION = 3 if os.path.exists(os.path.join(_PACKAGE_DIR, FMI3_MARKER)) else 2
+
+if FMI_VERSION == 3:
+    try:  # inside an FMU: pythonfmu3's runtime bundled with this build
+        from .._pythonfmu3 import Fmi3Causality as Causality, Fmi3Initial as Initial, Fmi3Slave as _RuntimeSlave
+        from .._pythonfmu3 import Fmi3Status as Status, Fmi3StepResult, Fmi3Variability as Variability
+        from .._pythonfmu3 import Float64 as _RealVariable
+    except ImportError:  # build_fmus.py: pythonfmu3's builder imports the package with the installed pythonfmu3
+        from pythonfmu3 import Fmi3Causality as Causality, Fmi3Initial as Initial, Fmi3Slave as _RuntimeSlave
+        from pythonfmu3 import Fmi3Status as Status, Fmi3StepResult, Fmi3Variability as Variability
+        from pythonfmu3 import Float64 as _RealVariable
+else:
+    try:  # inside an FMU: the copy of pythonfmu's runtime bundled with this build (see build_fmus.py)
+        from .._pythonfmu import Fmi2Causality as Causality, Fmi2Initial as Initial, Fmi2Slave as _RuntimeSlave
+        from .._pythonfmu import Fmi2Status as Status, Fmi2Variability as Variability, Real as _RealVariable
+    except ImportError:  # the source tree: the installed pythonfmu
+        from pythonfmu import Fmi2Causality as Causality, Fmi2Initial as Initial, Fmi2Slave as _RuntimeSlave
+        from pythonfmu import Fmi2Variability as Variability, Real as _RealVariable
+        from pythonfmu.enums import Fmi2Status as Status
 
 from ..parameters import ParamSpec, ParameterError, ParameterSet, paper_values
 
@@ -56,7 +74,7 @@ class FMUInputError(ValueError):
 #: file in the bundled package (resources/hydroservo_<hash>/) that says the fmi2Error guard layer is in
 #: front of pythonfmu; read once at import, since the extraction folder may be gone later
 GUARD_MARKER = "hydroservo_guard"
-GUARDED = os.path.exists(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), GUARD_MARKER))
+GUARDED = os.path.exists(os.path.join(_PACKAGE_DIR, GUARD_MARKER))
 
 
 #: optional file in an FMU's resources folder with start values that replace the bundled defaults,
@@ -81,7 +99,11 @@ def start_values(resources: str | None) -> dict[str, float]:
     return _START_VALUES[resources]
 
 
-class HydroSlave(Fmi2Slave):
+#: what do_step returns when the step succeeded (pythonfmu: True; pythonfmu3: a result with status ok)
+_STEP_OK = Fmi3StepResult() if FMI_VERSION == 3 else True
+
+
+class HydroSlave(_RuntimeSlave):
     """Common behaviour of the project's FMUs (not an FMU itself)."""
 
     author = "HydroServo FMUs contributors"
@@ -103,27 +125,50 @@ class HydroSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
+        self.fmu_time = 0.0
+        if FMI_VERSION == 3:
+            self._fmi3_setup(from_host="logger" in kwargs)
         defaults = self.default_values()
         defaults.update({k: v for k, v in start_values(self.resources).items() if k in defaults})
         for spec in self.PARAMETERS:
             setattr(self, spec.name, defaults[spec.name])
-            self.register_variable(Real(spec.name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                                        description=spec.description))
+            self.register_variable(_RealVariable(spec.name, causality=Causality.parameter,
+                                                 variability=Variability.fixed, initial=Initial.exact,
+                                                 description=spec.description))
         for var in self.INPUTS:
             setattr(self, var.name, var.start)
-            self.register_variable(Real(var.name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=var.description))
+            self.register_variable(_RealVariable(var.name, causality=Causality.input,
+                                                 variability=Variability.continuous, description=var.description))
         for var in self.OUTPUTS:
             setattr(self, var.name, var.start)
-            self.register_variable(Real(var.name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.calculated, description=var.description))
-        self.fmu_time = 0.0
+            self.register_variable(_RealVariable(var.name, causality=Causality.output,
+                                                 variability=Variability.continuous,
+                                                 initial=Initial.calculated, description=var.description))
         self.physics = None
         # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
         # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
         self.guarded = GUARDED
+
+    def _fmi3_setup(self, from_host: bool) -> None:
+        """FMI 3.0 only: the independent variable ``time`` (value reference 0, the FMU's clock), and the
+        resources folder that pythonfmu3's library puts in front of ``sys.path`` at every instantiation
+        taken out again (the bundle's modules are imported by then; left in, sys.path grew by one entry
+        per instance).  ``from_host``: created by pythonfmu3's library (which passes a ``logger``), not by
+        its builder, which removes its own entry itself."""
+        import sys
+
+        self.register_variable(_RealVariable(self.independent_name(), causality=Causality.independent,
+                                             variability=Variability.continuous, description="simulation time",
+                                             getter=lambda: self.fmu_time, setter=lambda value: None))
+        if from_host and self.resources and sys.path and sys.path[0] == self.resources:
+            del sys.path[0]
+
+    @classmethod
+    def independent_name(cls) -> str:
+        """Name of the FMI 3.0 independent variable: ``time``, or ``t`` where the FMU already has a
+        variable called ``time`` (SignalSource's step time, a name its FMI 2.0 interface keeps)."""
+        taken = {v.name for v in (*cls.PARAMETERS, *cls.INPUTS, *cls.OUTPUTS)}
+        return "t" if "time" in taken else "time"
 
     @classmethod
     def default_values(cls) -> dict[str, float]:
@@ -179,7 +224,7 @@ class HydroSlave(Fmi2Slave):
 
     def fail(self, message: str) -> None:
         """Log an error message for the host and raise (the FMI call then fails)."""
-        self.log(message, Fmi2Status.error)
+        self.log(message, Status.error)
         raise FMUInputError(message)
 
     def _check_finite(self, variables: tuple[Var, ...], what: str) -> None:
@@ -242,15 +287,20 @@ class HydroSlave(Fmi2Slave):
             self.fmu_time = current_time + step_size
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
+            if FMI_VERSION == 3:        # pythonfmu3 returns the step's status: fmi3Error, guarded or not
+                return Fmi3StepResult(status=Status.error)
             if not self.guarded:
                 raise
-        return True
+        return _STEP_OK
 
     # --- variable access (pythonfmu's generic versions check types per value) ------
     def _names(self) -> list[str]:
         names = self.__dict__.get("_vr_names")
         if names is None:
-            names = self._vr_names = [v.name for v in self.vars.values()]
+            # FMI 3.0's independent variable reads the FMU's clock
+            independent = getattr(Causality, "independent", None)
+            names = self._vr_names = ["fmu_time" if independent is not None and v.causality == independent
+                                      else v.name for v in self.vars.values()]
         return names
 
     def get_real(self, vrs):
@@ -261,6 +311,10 @@ class HydroSlave(Fmi2Slave):
         names = self._names()
         for vr, value in zip(vrs, values):
             setattr(self, names[vr], value)
+
+    # FMI 3.0 names of the same calls (pythonfmu3 calls these)
+    get_float64 = get_real
+    set_float64 = set_real
 
     # --- FMU state -------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:

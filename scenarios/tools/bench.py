@@ -94,7 +94,7 @@ def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchL
 
 FIXED_COST_SCRIPT = """
 import sys, time
-from scenarios.master import POOL
+from scenarios.instances import POOL
 from scenarios.run import run
 POOL.enabled = sys.argv[1] == "1"
 fmus = sys.argv[2] or None
