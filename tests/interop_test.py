@@ -90,8 +90,10 @@ def _libpython() -> str | None:
     return None
 
 
-def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path):
-    """A C program (the stand-in for OpenModelica/Simulink) dlopens the Servovalve FMU and steps it."""
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
+    """A C program (the stand-in for OpenModelica/Simulink) dlopens the Servovalve FMU and steps it;
+    host3.c is the same program for the FMI 3.0 edition."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler on this machine (cc/gcc)")
@@ -103,9 +105,9 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path):
 
     include = Path(fmpy.__file__).parent / "c-code"
     exe = tmp_path / "host"
-    src = Path(__file__).parent / "native" / "host.c"
+    src = Path(__file__).parent / "native" / ("host3.c" if fmi == 3 else "host.c")
     subprocess.run([cc, "-O1", "-o", str(exe), str(src), f"-I{include}", "-ldl"], check=True)
-    fmu = fmu_dir / "Servovalve.fmu"
+    fmu = (fmu_dir / "fmi3" if fmi == 3 else fmu_dir) / "Servovalve.fmu"
     unz = tmp_path / "sv"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unz)

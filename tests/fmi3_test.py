@@ -1,0 +1,308 @@
+"""The FMI 3.0 editions (fmus/fmi3): the same declarations and results as FMI 2.0, the same error contract,
+the same host patterns (several instances, reset, thousands of instantiations, extraction folders deleted)."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from components.adapters import FMU_NAMES
+
+from .fmu_inputs import INPUTS
+
+SIGNAL_SOURCE_START = {"kind": 3.0, "amplitude": 2.0, "frequency": 5.0}   # a sine: y moves
+
+
+@pytest.fixture(scope="session")
+def fmu3_dir(fmu_dir):
+    return fmu_dir / "fmi3"
+
+
+def _start(name):
+    return dict(INPUTS[name]) if name != "SignalSource" else dict(SIGNAL_SOURCE_START)
+
+
+def _slave(fmu3_dir, name, instance="a"):
+    path = str(fmu3_dir / f"{name}.fmu")
+    md = read_model_description(path)
+    s = FMU3Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=instance)
+    return s, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _init(s, vr, params=None, inputs=None, messages=None):
+    log = None if messages is None else (lambda env, status, cat, msg: messages.append((status, msg.decode())))
+    s.instantiate(loggingOn=True, logMessage=log)
+    s.enterInitializationMode(startTime=0.0)
+    for k, v in {**(params or {}), **(inputs or {})}.items():
+        s.setFloat64([vr[k]], [v])
+    s.exitInitializationMode()
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_validates_with_units_limits_and_structure(fmu3_dir, name):
+    path = fmu3_dir / f"{name}.fmu"
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.fmiVersion == "3.0"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate   # FMPy's spelling
+    units = {u.name: u for u in md.unitDefinitions}
+    independent = [v for v in md.modelVariables if v.causality == "independent"]
+    assert len(independent) == 1 and independent[0].valueReference == 0 and independent[0].unit == "s"
+    for v in md.modelVariables:
+        assert v.type == "Float64" and v.description, f"{name}.{v.name}"
+        if v.unit:
+            assert v.unit in units
+        if v.causality in ("parameter", "input"):
+            assert v.start is not None, f"{name}.{v.name} has no start value"
+    if "Pa" in units:
+        pa = units["Pa"].baseUnit
+        assert (pa.kg, pa.m, pa.s) == (1, -1, -2)
+    outputs = md.outputs
+    assert outputs and all(u.dependencies == [] for u in outputs)     # no direct feedthrough
+    assert {u.variable.name for u in md.initialUnknowns} == {u.variable.name for u in outputs}
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_both_editions_come_from_one_declaration(fmu_dir, fmu3_dir, name):
+    """Every variable of the FMI 2.0 FMU is in the FMI 3.0 one with the same causality, unit, limits,
+    start value and description (the FMI 3.0 edition adds only its independent variable)."""
+    def table(path):
+        md = read_model_description(str(path))
+        return {v.name: (v.causality, v.variability, v.unit, v.min, v.max, v.start, v.description)
+                for v in md.modelVariables if v.causality != "independent"}
+    two, three = table(fmu_dir / f"{name}.fmu"), table(fmu3_dir / f"{name}.fmu")
+    assert two == three
+    assert any(u is not None for (_, _, u, *_) in three.values())
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_simulate_fmu_gives_the_fmi2_result(fmu_dir, fmu3_dir, name):
+    kw = dict(stop_time=0.02, step_size=1e-3, start_values=_start(name))
+    two = fmpy.simulate_fmu(str(fmu_dir / f"{name}.fmu"), **kw)
+    three = fmpy.simulate_fmu(str(fmu3_dir / f"{name}.fmu"), **kw)
+    assert two.dtype.names == three.dtype.names
+    for col in two.dtype.names:
+        np.testing.assert_allclose(three[col], two[col], rtol=1e-12, atol=0, err_msg=col)
+    assert any(np.any(two[c] != 0) for c in two.dtype.names[1:])       # the inputs reached the outputs
+
+
+@pytest.mark.parametrize("name", [n for n in FMU_NAMES if INPUTS[n]])
+def test_state_save_restore_is_bit_identical(fmu3_dir, name):
+    s, vr = _slave(fmu3_dir, name)
+    inputs = INPUTS[name]
+    _init(s, vr, inputs=inputs)
+    outs = [v for k, v in vr.items() if k not in inputs and v != 0]
+    h = 1e-3
+    for n in range(7):
+        s.doStep(n * h, h)
+    state = s.getFMUState()
+    blob = s.serializeFMUState(state)
+    first = []
+    for n in range(7, 20):
+        s.doStep(n * h, h)
+        first.append(s.getFloat64(outs))
+    s.setFMUState(state)
+    again = []
+    for n in range(7, 20):
+        s.doStep(n * h, h)
+        again.append(s.getFloat64(outs))
+    assert again == first
+    s.setFMUState(s.deserializeFMUState(blob))
+    s.doStep(7 * h, h)
+    assert s.getFloat64(outs) == first[0]
+    s.freeFMUState(state)
+    s.terminate()
+    s.freeInstance()
+
+
+@pytest.mark.parametrize("name, param, value, text", [
+    ("ProportionalValve", "spool_mass", 0.0, "spool_mass = 0 kg"),
+    ("Cylinder", "bulk_modulus", 0.0, "bulk_modulus = 0 Pa"),
+    ("GearMotor", "volume", -1.0, "volume = -1 m3"),
+    ("StateFeedbackController", "sample_time", -5e-3, "sample_time = -0.005 s"),
+])
+def test_bad_parameters_give_fmi3error_with_message(fmu3_dir, name, param, value, text):
+    s, vr = _slave(fmu3_dir, name)
+    other, _ = _slave(fmu3_dir, "Servovalve", "other")
+    _init(other, _slave(fmu3_dir, "Servovalve")[1], inputs={"u": 1.0})
+    messages = []
+    s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: messages.append((st, msg.decode())))
+    s.enterInitializationMode(startTime=0.0)
+    s.setFloat64([vr[param]], [value])
+    with pytest.raises(FMICallException) as exc:
+        s.exitInitializationMode()
+    assert exc.value.status == 3                       # fmi3Error, not fmi3Fatal
+    assert any(st == 3 and text in m for st, m in messages), messages
+    with pytest.raises(FMICallException):              # the instance refuses to go on ...
+        s.doStep(0.0, 1e-3)
+    s.freeInstance()                                   # ... and frees without harming the process
+    other.doStep(0.0, 1e-3)                            # another instance goes on
+    other.terminate()
+    other.freeInstance()
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_non_finite_input_gives_fmi3error(fmu3_dir, value):
+    s, vr = _slave(fmu3_dir, "Cylinder")
+    messages = []
+    _init(s, vr, messages=messages)
+    s.doStep(0.0, 1e-4)
+    s.setFloat64([vr["Q_A"]], [value])
+    with pytest.raises(FMICallException) as exc:
+        s.doStep(1e-4, 1e-4)
+    assert exc.value.status == 3
+    assert any("Q_A" in m and "m3/s" in m for _, m in messages), messages
+    s.freeInstance()
+
+
+def test_error_then_restore_a_saved_state(fmu3_dir):
+    s, vr = _slave(fmu3_dir, "Cylinder", "failing")
+    ok, _ = _slave(fmu3_dir, "Cylinder", "healthy")
+    inputs = INPUTS["Cylinder"]
+    _init(s, vr, inputs=inputs)
+    _init(ok, vr, inputs=inputs)
+    s.doStep(0.0, 1e-4)
+    ok.doStep(0.0, 1e-4)
+    state = s.getFMUState()
+    s.setFloat64([vr["Q_A"]], [math.nan])
+    for _ in range(2):
+        with pytest.raises(FMICallException):
+            s.doStep(1e-4, 1e-4)
+    s.setFMUState(state)
+    s.doStep(1e-4, 1e-4)
+    ok.doStep(1e-4, 1e-4)
+    outs = [vr[k] for k in ("p_A", "p_B", "y", "v")]
+    assert s.getFloat64(outs) == ok.getFloat64(outs)
+    for x in (s, ok):
+        x.terminate()
+        x.freeInstance()
+
+
+def run_python(code: str, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+HOST_PATTERNS = """
+import json, os, resource, sys, fmpy
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
+import numpy as np
+d, inputs, source, cycles = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3]), int(sys.argv[4])
+def start(name):
+    return dict(inputs[name]) if name != "SignalSource" else dict(source)
+def slave(name, inst, unzip=None):
+    path = f"{d}/{name}.fmu"
+    md = read_model_description(path)
+    s = FMU3Slave(guid=md.guid, unzipDirectory=unzip or fmpy.extract(path),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst)
+    return s, {v.name: v.valueReference for v in md.modelVariables}, md
+def trajectory(s, vr, st, outs):
+    s.enterInitializationMode(startTime=0.0)
+    for k, v in st.items():
+        s.setFloat64([vr[k]], [v])
+    s.exitInitializationMode()
+    rows = [s.getFloat64(outs)]
+    for n in range(25):
+        s.doStep(n * 1e-3, 1e-3)
+        rows.append(s.getFloat64(outs))
+    for k, v in st.items():
+        s.setFloat64([vr[k]], [1.5 * v])
+    for n in range(25, 40):
+        s.doStep(n * 1e-3, 1e-3)
+    s.terminate()
+    return rows
+report = {}
+for name in inputs:
+    st = start(name)
+    # fmpy.simulate_fmu three times (each call extracts to a new folder and deletes it afterwards)
+    runs = [fmpy.simulate_fmu(f"{d}/{name}.fmu", stop_time=0.02, step_size=1e-3, start_values=st) for _ in range(3)]
+    same = all(np.array_equal(r, runs[0]) for r in runs)
+    # reset against a fresh instance
+    a, vr, md = slave(name, "used")
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    a.instantiate()
+    first = trajectory(a, vr, st, outs)
+    a.reset()
+    again = trajectory(a, vr, st, outs)
+    b, _, _ = slave(name, "fresh")
+    b.instantiate()
+    fresh = trajectory(b, vr, st, outs)
+    for x in (a, b):
+        x.freeInstance()
+    report[name] = dict(simulate_same=same, reset_equals_fresh=again == fresh, first_equals_fresh=first == fresh,
+                        moved=first[-1] != [0.0] * len(outs))
+# instantiate/free cycles: peak RSS and sys.path
+unzip = fmpy.extract(f"{d}/Servovalve.fmu")
+s, vr, md = slave("Servovalve", "cycled", unzip)
+def cycle():
+    s.instantiate(); s.enterInitializationMode(startTime=0.0); s.exitInitializationMode(); s.terminate()
+    s.fmi3FreeInstance(s.component)
+for _ in range(200):
+    cycle()
+r0, p0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, len(sys.path)
+for _ in range(cycles):
+    cycle()
+report["cycles"] = dict(rss_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - r0, path_growth=len(sys.path) - p0)
+# a failed instance among healthy ones, then exit
+bad, vrb, _ = slave("ProportionalValve", "bad")
+bad.instantiate(logMessage=lambda *a: None); bad.enterInitializationMode(startTime=0.0)
+bad.setFloat64([vrb["spool_mass"]], [0.0])
+try:
+    bad.exitInitializationMode()
+except FMICallException as exc:
+    report["failed_status"] = exc.status
+bad.freeInstance()
+print(json.dumps(report))
+sys.stdout.flush()
+os._exit(0) if False else sys.exit(3)
+"""
+
+
+def test_host_patterns_on_every_fmu(fmu3_dir):
+    """In a fresh process: simulate_fmu again and again, reset against a fresh instance, 2,000
+    instantiate/free cycles, a failed instance freed, and the process exits with its own code."""
+    out = run_python(HOST_PATTERNS, str(fmu3_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START), "2000")
+    assert out.returncode == 3, out.stderr[-3000:]
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    for name in FMU_NAMES:
+        assert report[name] == dict(simulate_same=True, reset_equals_fresh=True, first_equals_fresh=True,
+                                    moved=True), (name, report[name])
+    assert report["cycles"]["path_growth"] == 0, report["cycles"]
+    assert report["cycles"]["rss_kb"] < 1024, report["cycles"]
+    assert report["failed_status"] == 3
+
+
+@pytest.mark.parametrize("name, over", [("velocity_step", dict(stop_time=0.05)),
+                                        ("force_step", dict(stop_time=0.05))])
+def test_the_runner_gives_the_same_result_on_both_editions(fmu_dir, fmu3_dir, name, over):
+    from scenarios.run import run
+
+    two, three = run(name, fmu_dir, **over), run(name, fmu3_dir, **over)
+    assert two.error is None and three.error is None
+    for col in two.signals.dtype.names:
+        np.testing.assert_allclose(three[col], two[col], rtol=1e-12, atol=0, err_msg=col)
+
+
+@pytest.mark.slow
+def test_every_scenario_gives_the_same_result_on_both_editions(fmu_dir, fmu3_dir):
+    from scenarios.catalogue import scenario_names
+    from scenarios.run import run
+
+    for name in scenario_names():
+        two, three = run(name, fmu_dir), run(name, fmu3_dir)
+        assert two.error is None and three.error is None, name
+        for col in two.signals.dtype.names:
+            np.testing.assert_allclose(three[col], two[col], rtol=1e-12, atol=0, err_msg=f"{name} {col}")
