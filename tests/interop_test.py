@@ -71,6 +71,39 @@ def test_fmpy_ssp_runner_runs_the_export(fmu_dir, exported, name, over):
     assert max(errs.values()) < 0.01, errs
 
 
+@pytest.mark.parametrize("name, over", [CASES[1], CASES[3]])
+@pytest.mark.parametrize("bindings", [True, False], ids=["bindings", "start_values"])
+def test_fmi3_export_runs_in_fmpy_as_the_fmi2_one(fmu_dir, tmp_path, name, over, bindings):
+    """The FMI 3.0 FMUs exported as an .ssp: FMPy's SSP runner gives what it gives for the FMI 2.0
+    export, to 1e-12 (the same loop over the same physics), with the SSD's bindings or the FMUs' own
+    start values; and what our runner gives to 1 %."""
+    import zipfile as zf
+
+    three = export_ssp(name, tmp_path / "fmi3", over, fmu_dir / "fmi3")
+    two = export_ssp(name, tmp_path / "fmi2", over, fmu_dir)
+    with zf.ZipFile(three) as z:
+        fmus = [n for n in z.namelist() if n.endswith(".fmu")]
+        assert fmus and all(b'fmiVersion="3.0"' in zf.ZipFile(z.open(n)).read("modelDescription.xml") for n in fmus)
+    rs, r = ours(name, over, fmu_dir)
+    e = rs.experiment
+    a = run_fmpy_ssp(two, e.step_size, e.stop_time, e.headline, bindings=bindings)
+    b = run_fmpy_ssp(three, e.step_size, e.stop_time, e.headline, bindings=bindings)
+    for c in e.headline:
+        np.testing.assert_allclose(b[c], a[c], rtol=1e-12, atol=0, err_msg=c)
+    assert max(compare(r.signals, b, e.headline).values()) < 0.01
+
+
+def test_libcosim_and_the_container_refuse_fmi3_in_one_line(fmu_dir, tmp_path):
+    from scenarios.model import ScenarioError
+    from scenarios.tools.container import export_container
+
+    ssp = export_ssp("force_step", tmp_path, dict(stop_time=0.01), fmu_dir / "fmi3")
+    with pytest.raises(ScenarioError, match="libcosim loads FMI 1.0 and 2.0 FMUs only"):
+        run_libcosim(ssp, 1e-4, 0.01, ["cylinder.F"])
+    with pytest.raises(ScenarioError, match="nests FMI 2.0 FMUs only"):
+        export_container("force_step", tmp_path, dict(stop_time=0.01), fmu_dir / "fmi3")
+
+
 def test_parameter_bindings_reach_libcosim(fmu_dir, tmp_path):
     """An override travels in the SSD: a softer spool gives a different response in libcosim too."""
     pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")

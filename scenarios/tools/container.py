@@ -43,6 +43,9 @@ def export_container(name: str, out: Path, overrides: dict[str, Any] | None = No
         if not path.exists():
             raise ScenarioError(f"missing FMU {path}; build it with: python build_fmus.py")
         mds[c.name] = read_model_description(str(path))
+        if not mds[c.name].fmiVersion.startswith("2"):
+            raise ScenarioError(f"{path} is an FMI {mds[c.name].fmiVersion} FMU; the container export (an FMI 2.0 "
+                                "FMU) nests FMI 2.0 FMUs only, the set it was tested with: export from fmus/")
         comps[c.name] = Component(name=c.name, filename=path, modelDescription=mds[c.name])
     # nested FMUs of the same file are extracted under resources/<file stem>: one component per FMU file only
     stems = [c.fmu for c in structure.components]

@@ -121,8 +121,10 @@ def fmu_with_start_values(fmu: Path, values: dict[str, float]) -> bytes:
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml" and values:
                 text = data.decode("utf-8")
+                fmi3 = 'fmiVersion="3.0"' in text
                 for name, value in values.items():
-                    pattern = re.compile(rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*<Real[^>]*?start=")'
+                    pattern = re.compile(rf'(<Float64 name="{re.escape(name)}"[^>]*?start=")[^"]*(")' if fmi3 else
+                                         rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*<Real[^>]*?start=")'
                                          rf'[^"]*(")', re.S)
                     text, n = pattern.subn(lambda m: f"{m.group(1)}{float(value):.17g}{m.group(2)}", text, count=1)
                     if n != 1:
@@ -153,6 +155,11 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
     with tempfile.TemporaryDirectory() as tmp:
         with zipfile.ZipFile(ssp) as z:
             z.extractall(tmp)
+        for comp in structure.components:
+            version = read_model_description(str(Path(tmp) / "resources" / comp.name / f"{comp.fmu}.fmu")).fmiVersion
+            if not version.startswith(("1", "2")):
+                raise ScenarioError(f"libcosim loads FMI 1.0 and 2.0 FMUs only; {comp.name} is FMI {version} "
+                                    "(export from the FMI 2.0 set, fmus/)")
         h_ns = int(round(step_size * 1e9))
         ex = CosimExecution.from_ssp_file(str(Path(tmp)), step_size=h_ns)
         obs = CosimObserver.create_time_series(buffer_size=int(stop_time / step_size) + 10)
@@ -185,12 +192,86 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
     return out
 
 
+class _FMI3WithFMI2Names:
+    """FMPy's ``FMU3Slave`` behind the FMI 2.0 method names that FMPy 0.3.32's ``simulate_ssp`` calls
+    (it instantiates every FMU as ``FMU2Slave``): the start time goes from ``setupExperiment`` to
+    ``enterInitializationMode``, ``setReal``/``getReal`` are ``setFloat64``/``getFloat64``."""
+
+    def __init__(self, **kwargs):
+        from fmpy.fmi3 import FMU3Slave
+
+        self._slave = FMU3Slave(**kwargs)
+        self._t0 = 0.0
+
+    def instantiate(self):
+        self._slave.instantiate()
+
+    def setupExperiment(self, startTime=0.0, **_):
+        self._t0 = startTime
+
+    def enterInitializationMode(self):
+        self._slave.enterInitializationMode(startTime=self._t0)
+
+    def exitInitializationMode(self):
+        self._slave.exitInitializationMode()
+
+    def setReal(self, vr, values):
+        self._slave.setFloat64(vr, values)
+
+    def getReal(self, vr):
+        return self._slave.getFloat64(vr)
+
+    def doStep(self, currentCommunicationPoint, communicationStepSize):
+        self._slave.doStep(currentCommunicationPoint, communicationStepSize)
+
+    def terminate(self):
+        self._slave.terminate()
+
+    def freeInstance(self):
+        self._slave.freeInstance()
+
+
+class _FMPySSPForBothEditions:
+    """While active, FMPy's SSP runner instantiates FMI 3.0 FMUs through :class:`_FMI3WithFMI2Names` and
+    reads and writes their Float64 variables as it does FMI 2.0 Reals; FMI 2.0 FMUs run as before."""
+
+    def __enter__(self):
+        import fmpy.ssp.simulation as sim
+        from fmpy import read_model_description
+
+        self._sim, self._saved = sim, (sim.FMU2Slave, sim.get_value, sim.set_value)
+        fmu2, get_value, set_value = self._saved
+
+        def slave(**kwargs):
+            md = read_model_description(kwargs["unzipDirectory"], validate=False)
+            return _FMI3WithFMI2Names(**kwargs) if md.fmiVersion.startswith("3") else fmu2(**kwargs)
+
+        def as_fmi2(component, name):
+            v = component.variables[name]
+            if v.type == "Float64":
+                import copy
+                v = copy.copy(v)
+                v.type = "Real"
+                component.variables[name] = v
+
+        sim.FMU2Slave = slave
+        sim.get_value = lambda c, n: (as_fmi2(c, n), get_value(c, n))[1]
+        sim.set_value = lambda c, n, value: (as_fmi2(c, n), set_value(c, n, value))[1]
+        return self
+
+    def __exit__(self, *exc):
+        self._sim.FMU2Slave, self._sim.get_value, self._sim.set_value = self._saved
+        return False
+
+
 def run_fmpy_ssp(ssp: Path, step_size: float, stop_time: float, outputs: list[str],
                  bindings: bool = True) -> np.ndarray:
-    """Run an exported .ssp with ``fmpy.ssp.simulation.simulate_ssp``.
+    """Run an exported .ssp with ``fmpy.ssp.simulation.simulate_ssp`` (FMI 2.0 or FMI 3.0 FMUs).
 
     FMPy ignores the SSD's parameter bindings: with ``bindings`` they are passed as a parameter set,
     without, the FMUs run on the start values the export wrote into them (a master that applies none).
+    FMPy 0.3.32's runner knows only FMI 1.0 and 2.0; FMI 3.0 FMUs get their FMI 3.0 calls through
+    :class:`_FMPySSPForBothEditions` (its loop, connections and recording stay FMPy's).
     """
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet
@@ -203,7 +284,8 @@ def run_fmpy_ssp(ssp: Path, step_size: float, stop_time: float, outputs: list[st
         for comp in structure.components:
             for name, value in comp.parameters.items():
                 pset.parameters.append(Parameter(name=f"{comp.name}.{name}", type="Real", value=value))
-    res = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step_size, parameter_set=pset)
+    with _FMPySSPForBothEditions():
+        res = simulate_ssp(str(ssp), stop_time=stop_time, step_size=step_size, parameter_set=pset)
     # FMPy records the outputs after each step at the step's start time: shift to the end of the step
     out = np.zeros(res.size, dtype=[("time", "f8")] + [(r, "f8") for r in outputs])
     out["time"] = res["time"] + step_size
