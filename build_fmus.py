@@ -219,15 +219,27 @@ comes from the FMU's own copy of the project's code (package ``{package}`` in th
 by the hash of its content, with the FMI 3.0 marker that makes the adapters derive from the bundled
 pythonfmu3 runtime).  Every adapter of the package is imported here, so a host may delete the extraction
 folder after the first instantiation.
+
+This file never fails to import: pythonfmu3 0.3.4 crashes its host when it does (it releases an
+uninitialised pointer), so a failure (numpy or scipy missing in the host's Python, a damaged FMU)
+becomes a class whose instantiation fails with the reason, which the host gets as a failed
+fmi3InstantiateCoSimulation and a log message.
 """
-import importlib as _importlib
+try:
+    import importlib as _importlib
 
-from {package}.adapters import FMU_NAMES as _FMU_NAMES
+    from {package}.adapters import FMU_NAMES as _FMU_NAMES
 
-for _fmu in _FMU_NAMES:
-    _importlib.import_module("{package}.adapters." + _fmu)
+    for _fmu in _FMU_NAMES:
+        _importlib.import_module("{package}.adapters." + _fmu)
 
-from {package}.adapters.{name} import {name} as Fmi3Slave  # noqa: E402
+    from {package}.adapters.{name} import {name} as Fmi3Slave
+except Exception as _exc:  # noqa: BLE001 -- reported at instantiation
+    _WHY = f"{{type(_exc).__name__}}: {{_exc}}"
+
+    class Fmi3Slave:
+        def __init__(self, **kwargs):
+            raise ImportError("the FMU's Python code cannot be imported in this process: " + _WHY)
 
 
 class {name}(Fmi3Slave):

@@ -225,16 +225,19 @@ import sys
 class _Block:
     # the FMU must need neither the project's package nor pythonfmu: refuse both
     def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in ("components", "pythonfmu", "scenarios"):
+        if name.split(".")[0] in ("components", "pythonfmu", "pythonfmu3", "scenarios"):
             raise ImportError("blocked: " + name)
 sys.meta_path.insert(0, _Block())
 """
 
 
-def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path):
-    """A fresh process in an unrelated folder in which importing ``components`` or ``pythonfmu`` fails:
-    the FMU runs on its bundled code alone, and the same FMU without its bundled package does not."""
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path, fmi):
+    """A fresh process in an unrelated folder in which importing ``components``, ``pythonfmu`` or
+    ``pythonfmu3`` fails: the FMU (either edition) runs on its bundled code alone, and the same FMU
+    without its bundled package does not."""
     import shutil
+    fmu_dir = fmu_dir / "fmi3" if fmi == 3 else fmu_dir
     gutted = tmp_path / "GearMotor.fmu"
     with zipfile.ZipFile(fmu_dir / "GearMotor.fmu") as zin, zipfile.ZipFile(gutted, "w") as zout:
         for item in zin.infolist():
@@ -245,7 +248,7 @@ def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path):
     code = BLOCK_PROJECT + (
         "import fmpy\n"
         "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.1, step_size=1e-4, start_values={'Q_L': 1e-4})\n"
-        "assert not any('components' in m or m == 'pythonfmu' for m in sys.modules), sorted(sys.modules)\n"
+        "assert not any('components' in m or m in ('pythonfmu', 'pythonfmu3') for m in sys.modules), sorted(sys.modules)\n"
         "print(r['omega'][-1])\n"
     )
     env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}

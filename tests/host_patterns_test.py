@@ -109,6 +109,27 @@ def test_two_builds_in_one_process_each_run_their_own_data(fmu_dir, second_build
     assert all(len(set(v)) == 1 for v in got.values())
 
 
+@pytest.mark.parametrize("editions", [(3, 3), (2, 3)], ids=["fmi3_builds", "fmi2_and_fmi3_builds"])
+@pytest.mark.parametrize("order", ["paper_first", "other_first"])
+def test_fmi3_builds_beside_other_builds_each_run_their_own_data(fmu_dir, second_build, editions, order):
+    """The same for FMI 3.0: two FMI 3.0 builds, and an FMI 2.0 build beside an FMI 3.0 build of the other
+    data, in one process (pythonfmu and pythonfmu3 loaded together)."""
+    import math
+    edition_dir = lambda folder, fmi: folder / "fmi3" if fmi == 3 else folder
+    paper = edition_dir(fmu_dir, editions[0]) / "Servovalve.fmu"
+    other = edition_dir(second_build.parent, editions[1]) / "Servovalve.fmu"
+    a, b = (paper, other) if order == "paper_first" else (other, paper)
+    lines = run_python(TWO_BUILDS, str(a), str(b), "0").split()
+    got = {}
+    for path, value in zip(lines[::2], lines[1::2]):
+        got.setdefault(path, []).append(float(value))
+    from components.servovalve import default_parameters
+    k = default_parameters().current_gain * 2.0
+    assert got[str(paper)][0] == pytest.approx(k * (1 - math.exp(-0.3 / 0.24)), rel=1e-9)
+    assert got[str(other)][0] == pytest.approx(k * (1 - math.exp(-0.3 / 0.05)), rel=1e-9)
+    assert all(len(set(v)) == 1 for v in got.values())
+
+
 CYCLES = """
 import resource, sys, json
 import fmpy
