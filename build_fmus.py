@@ -351,7 +351,9 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, pa
         fmi3 = b'fmiVersion="3.0"' in zin.read("modelDescription.xml")
         platform, lib = ("binaries/x86_64-linux/", PYTHONFMU3_LIB) if fmi3 else ("binaries/linux64/", PYTHONFMU_LIB)
         for item in zin.infolist():
-            if item.filename.startswith(("resources/pythonfmu/", "resources/pythonfmu3/")):
+            # pythonfmu's copies of its runtime (the FMU uses the one in its package), and pythonfmu3's C++
+            # sources: without a buildDescription they build nothing, and they are not what binaries/ runs
+            if item.filename.startswith(("resources/pythonfmu/", "resources/pythonfmu3/", "sources/")):
                 continue
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":

@@ -450,7 +450,8 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     writer = _Writer(out)
     t0 = time.perf_counter()
     try:
-        _run_batches(client, name, todo, blobs, writer, result, bar)
+        with _CtrlC() as ctrl_c:
+            _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c)
     except KeyboardInterrupt:
         raise SweepInterrupted(f"interrupted: {result.new_runs} of {len(todo)} new runs finished and kept in {out}; "
                                "run the same command again to resume") from None
@@ -467,16 +468,62 @@ def run_sweep(name: str, points: list[dict], out: Path, workers: int | None = No
     return result
 
 
-def _run_batches(client, name, todo, blobs, writer, result, bar) -> None:
+class _CtrlC:
+    """Ctrl-C as a flag the client's loop checks, instead of a KeyboardInterrupt raised wherever the main
+    thread happens to be: one that lands in a garbage-collector callback (Dask's client has one) or a
+    ``__del__`` is ignored by Python, and the study then ran on to its end (seen in a test)."""
+
+    def __init__(self):
+        self.pressed = False
+        self._previous = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._press)
+        return self
+
+    def _press(self, signum, frame):
+        self.pressed = True
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+#: how often the client looks at Ctrl-C while it waits for the next batch [s]
+POLL_S = 0.05
+
+
+def _completed(client, futures, ctrl_c):
+    """The futures as they finish; KeyboardInterrupt at once when Ctrl-C was pressed."""
     from dask.distributed import as_completed
 
+    pending = as_completed(futures)
+    while not pending.is_empty():
+        if ctrl_c is not None and ctrl_c.pressed:
+            raise KeyboardInterrupt
+        done = pending.next_batch(block=False)
+        if not done:
+            time.sleep(POLL_S)
+        yield from done
+
+
+def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) -> None:
     blob_future = client.scatter([blobs], broadcast=True, hash=False)[0]
     n_workers = max(1, len(client.scheduler_info().get("workers", {})))
     batches = _batches(todo, n_workers)
     futures = {client.submit(run_batch, name, b, blob_future, retries=RETRIES_PER_BATCH, pure=False): b
                for b in batches}
     last_index = time.perf_counter()
-    for fut in as_completed(futures):
+    for fut in _completed(client, list(futures), ctrl_c):
+        if ctrl_c is not None and ctrl_c.pressed:
+            raise KeyboardInterrupt
         batch = futures.pop(fut)
         try:
             payload = fut.result()
