@@ -1,4 +1,8 @@
-"""Thin pythonfmu adapter base shared by every FMU of the project.
+"""Thin pythonfmu/pythonfmu3 adapter base shared by every FMU of the project.
+
+One adapter makes both editions: in an FMI 2.0 build the base derives from pythonfmu's ``Fmi2Slave``, in an
+FMI 3.0 build (a bundle with the :data:`FMI3_MARKER` file) from pythonfmu3's ``Fmi3Slave``, with the same
+variables, units, limits and behaviour; FMI 3.0 adds its independent variable (:meth:`independent_name`).
 
 An adapter declares its variables as data (:class:`Var` tuples and the
 component's :class:`~components.parameters.ParamSpec` list), builds the physics
@@ -14,9 +18,9 @@ or in ``build_fmus.py``:
   variable (integrator and controller memory), restored exactly;
 * bad parameters are refused at initialisation, NaN/Inf inputs at doStep, each
   with an error log message naming the variable, the value and the unit; with the
-  guard layer in front (components/native/fmi2_guard.c) the call then returns
-  fmi2Error, without it (non-Linux builds) the adapter raises and pythonfmu
-  returns fmi2Fatal.
+  guard layer in front (components/native/fmi2_guard.c, fmi3_guard.c) the call then returns
+  fmi2Error/fmi3Error, without it (non-Linux builds) the adapter raises and pythonfmu
+  returns fmi2Fatal (an FMI 3.0 step returns fmi3Error itself).
 """
 from __future__ import annotations
 
