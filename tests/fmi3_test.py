@@ -306,3 +306,13 @@ def test_every_scenario_gives_the_same_result_on_both_editions(fmu_dir, fmu3_dir
         assert two.error is None and three.error is None, name
         for col in two.signals.dtype.names:
             np.testing.assert_allclose(three[col], two[col], rtol=1e-12, atol=0, err_msg=f"{name} {col}")
+
+
+@pytest.mark.slow
+def test_ten_thousand_cycles(fmu3_dir):
+    out = run_python(HOST_PATTERNS, str(fmu3_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START), "10000",
+                     timeout=1800)
+    assert out.returncode == 3, out.stderr[-3000:]
+    cycles = json.loads(out.stdout.strip().splitlines()[-1])["cycles"]
+    print("FMI 3.0 Servovalve, 10,000 instantiate/free cycles:", cycles)
+    assert cycles["path_growth"] == 0 and cycles["rss_kb"] < 5 * 1024, cycles
