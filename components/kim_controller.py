@@ -36,6 +36,7 @@ Modes (parameter ``mode``):
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -128,6 +129,33 @@ def gains_closed_form(omega: float, omega_e: float, h: float) -> tuple[np.ndarra
     return np.array([k1, k2, k3]), np.array([l1, l2, l3])
 
 
+@functools.lru_cache(maxsize=64)
+def design(h: float, omega_c: float, omega_e: float, mode: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """``L, K, k_int, N`` of the sampled design: the estimator gain ``L`` with the ITAE poles of
+    ``omega_e``, the state feedback ``K`` with those of ``omega_c`` (mode 2: the integral-augmented
+    design, eq. 50ff, with ``k_int``), and the reference gain ``N`` of eq. (49) (mode 0 and 1).
+
+    A pure function of its four numbers, kept for the last 64 designs: a study re-initialises the
+    controller thousands of times with the same gains (the arrays are read-only)."""
+    phi, gamma, hvec = triple_integrator(h)
+    L = place(phi.T, hvec, np.exp(itae_poles(3, omega_e) * h))
+    if mode == 2:
+        pa = np.zeros((4, 4))
+        pa[:3, :3] = phi
+        pa[3, :3] = -h * hvec
+        pa[3, 3] = 1.0
+        ka = place(pa, np.append(gamma, 0.0), np.exp(itae_poles(4, omega_c) * h))
+        K, k_int, N = ka[:3], float(ka[3]), 0.0
+    else:
+        K = place(phi, gamma, np.exp(itae_poles(3, omega_c) * h))
+        k_int = 0.0
+        m = np.eye(3) - phi + np.outer(gamma, K)
+        N = float(1.0 / (hvec @ np.linalg.solve(m, gamma)))   # eq. (49)
+    for a in (L, K):
+        a.setflags(write=False)
+    return L, K, k_int, N
+
+
 class StateFeedback(SampledController):
     """Kim & Chang digital controller (three modes). Inputs ``r``, ``y`` (speed), ``T_L``."""
 
@@ -146,21 +174,7 @@ class StateFeedback(SampledController):
                                     max_internal_step=1e-4))
         self.j_total = params.motor_rotor_inertia + params.load_inertia
         self.phi, self.gamma, self.hvec = triple_integrator(h)
-        poles_e = np.exp(itae_poles(3, params.omega_e) * h)
-        self.L = place(self.phi.T, self.hvec, poles_e)
-        if self.mode == 2:
-            pa = np.zeros((4, 4))
-            pa[:3, :3] = self.phi
-            pa[3, :3] = -h * self.hvec
-            pa[3, 3] = 1.0
-            ga = np.append(self.gamma, 0.0)
-            ka = place(pa, ga, np.exp(itae_poles(4, params.omega_c) * h))
-            self.K, self.k_int, self.N = ka[:3], float(ka[3]), 0.0
-        else:
-            self.K = place(self.phi, self.gamma, np.exp(itae_poles(3, params.omega_c) * h))
-            self.k_int = 0.0
-            m = np.eye(3) - self.phi + np.outer(self.gamma, self.K)
-            self.N = float(1.0 / (self.hvec @ np.linalg.solve(m, self.gamma)))   # eq. (49)
+        self.L, self.K, self.k_int, self.N = design(h, params.omega_c, params.omega_e, self.mode)
         if self.mode in (1, 2):
             self._taylor_model()
         self.reset()

@@ -147,7 +147,7 @@ def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
     rid = run_id(name, settings)
     error = "not run"
     for attempt in range(1, RETRIES_PER_RUN + 2):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             resolved = resolve_scenario(name, settings)
             result = simulate(resolved, fmu_dir)
@@ -158,7 +158,8 @@ def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
             error = (str(exc).splitlines() or [type(exc).__name__])[0][:300]
             continue
         record = dict(id=rid, scenario=name, settings=settings, metrics=metrics, status="ok",
-                      wall_s=time.perf_counter() - t0, worker_pid=os.getpid(), attempts=attempt)
+                      wall_s=time.perf_counter() - t0, cpu_s=time.thread_time() - c0, worker_pid=os.getpid(),
+                      attempts=attempt)
         return dict(record=record, csv=csv_text(result), meta=csv_meta(result))
     return dict(record=dict(id=rid, scenario=name, settings=settings, metrics={}, status="failed", error=error,
                             attempts=RETRIES_PER_RUN + 1, worker_pid=os.getpid()), csv=None, meta=None)
