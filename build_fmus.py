@@ -62,6 +62,23 @@ def _fmt(x: float) -> str:
     return f"{x:.16g}"
 
 
+def _annotate(typed: ET.Element, described: ET.Element, info: dict, units_used: list[str]) -> None:
+    """Write unit, min and max of one variable on ``typed`` (FMI 2.0: the ``Real`` element; FMI 3.0: the
+    ``Float64`` element itself) and collect its unit in ``units_used``; a unit with a parameter-dependent
+    exponent (Pa^n) or a generic one goes into ``described``'s description instead."""
+    unit = info["unit"]
+    if unit and "unit" not in unit and "^" not in unit:
+        typed.set("unit", unit)
+        if unit not in units_used:
+            units_used.append(unit)
+    elif unit:
+        described.set("description", f"{described.get('description', '')} [{unit}]".strip())
+    if info.get("min") is not None:
+        typed.set("min", _fmt(info["min"]))
+    if info.get("max") is not None:
+        typed.set("max", _fmt(info["max"]))
+
+
 def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> bytes:
     """Add units, limits, UnitDefinitions and ModelStructure dependencies (FMI 2.0 or 3.0)."""
     root = ET.fromstring(xml_bytes)
@@ -76,18 +93,7 @@ def complete_model_description(xml_bytes: bytes, table: dict[str, dict]) -> byte
         real = sv.find("Real")
         if info is None or real is None:
             continue
-        unit = info["unit"]
-        if unit and "unit" not in unit and "^" not in unit:
-            real.set("unit", unit)
-            if unit not in units_used:
-                units_used.append(unit)
-        elif unit:
-            # units with a parameter-dependent exponent (Pa^n) or generic ones stay in the description
-            sv.set("description", f"{sv.get('description', '')} [{unit}]".strip())
-        if info.get("min") is not None:
-            real.set("min", _fmt(info["min"]))
-        if info.get("max") is not None:
-            real.set("max", _fmt(info["max"]))
+        _annotate(real, sv, info, units_used)
         if info["causality"] == "output":
             outputs.append(index)
 
@@ -133,17 +139,7 @@ def _complete_fmi3(root: ET.Element, table: dict[str, dict]) -> bytes:
         info = table.get(var.get("name"))
         if info is None or var.tag != "Float64":
             continue
-        unit = info["unit"]
-        if unit and "unit" not in unit and "^" not in unit:
-            var.set("unit", unit)
-            if unit not in units_used:
-                units_used.append(unit)
-        elif unit:
-            var.set("description", f"{var.get('description', '')} [{unit}]".strip())
-        if info.get("min") is not None:
-            var.set("min", _fmt(info["min"]))
-        if info.get("max") is not None:
-            var.set("max", _fmt(info["max"]))
+        _annotate(var, var, info, units_used)
         if info["causality"] == "output":
             outputs.append(var.get("valueReference"))
     cosim = root.find("CoSimulation")

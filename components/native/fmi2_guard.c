@@ -39,6 +39,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "guard_common.h"
 
 enum { OK = 0, FAILED = 1, BROKEN = 2 };
 
@@ -57,12 +58,6 @@ typedef struct Guard {
     struct Guard *next;               /* in the pool */
 } Guard;
 
-/* at most this many freed instances are kept; HYDROSERVO_INSTANCE_POOL=N sets another limit, 0 none */
-#define POOL_MAX 64
-static int pool_limit(void) {
-    const char *env = getenv("HYDROSERVO_INSTANCE_POOL");
-    return env && *env ? atoi(env) : POOL_MAX;
-}
 static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -90,31 +85,10 @@ FN(fmi2DoStep) FN(fmi2CancelStep) FN(fmi2GetStatus) FN(fmi2GetRealStatus) FN(fmi
 FN(fmi2GetBooleanStatus) FN(fmi2GetStringStatus)
 #undef FN
 
-static void ensure_python(void) {
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;   /* host is Python or preloaded it */
-    const char *env = getenv("HYDROSERVO_LIBPYTHON");
-    const char *names[] = {env, "libpython3.13.so.1.0", "libpython3.12.so.1.0", "libpython3.11.so.1.0",
-                           "libpython3.10.so.1.0", "libpython3.so", NULL};
-    for (int i = 0; i < (int)(sizeof(names) / sizeof(names[0])); i++) {
-        if (names[i] && dlopen(names[i], RTLD_NOW | RTLD_GLOBAL)) return;
-    }
-}
-
 static int load(void) {
     if (g_lib) return 1;
-    Dl_info info;
-    if (!dladdr((void *)&load, &info) || !info.dli_fname) return 0;
-    char path[4096];
-    strncpy(path, info.dli_fname, sizeof(path) - 64);
-    path[sizeof(path) - 64] = '\0';
-    char *slash = strrchr(path, '/');
-    if (slash) slash[1] = '\0'; else path[0] = '\0';
-    strcat(path, "pythonfmu-export.so");
-    ensure_python();
-    g_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    g_lib = open_beside_guard((void *)&load, "pythonfmu-export.so");
     if (!g_lib) return 0;
-    /* stay loaded when the host unloads us: the pool and pythonfmu's instances live on */
-    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
     LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
     LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
@@ -185,15 +159,6 @@ static fmi2Status map(Guard *g, fmi2Status s, const char *fn) {
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
-
-static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
-
-static char *copy(const char *s) {
-    size_t n = strlen(s ? s : "") + 1;
-    char *d = (char *)malloc(n);
-    if (d) memcpy(d, s ? s : "", n);
-    return d;
-}
 
 static void destroy(Guard *g) {
     free(g->guid);

@@ -30,6 +30,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "guard_common.h"
 
 enum { OK = 0, FAILED = 1, BROKEN = 2 };
 
@@ -46,11 +47,6 @@ typedef struct Guard {
     struct Guard *next;                  /* in the pool */
 } Guard;
 
-#define POOL_MAX 64
-static int pool_limit(void) {
-    const char *env = getenv("HYDROSERVO_INSTANCE_POOL");
-    return env && *env ? atoi(env) : POOL_MAX;
-}
 static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -83,30 +79,10 @@ static void release_pythonfmu_state(void) {
 EACH_FUNCTION(FN)
 #undef FN
 
-static void ensure_python(void) {
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;   /* host is Python or preloaded it */
-    const char *env = getenv("HYDROSERVO_LIBPYTHON");
-    const char *names[] = {env, "libpython3.13.so.1.0", "libpython3.12.so.1.0", "libpython3.11.so.1.0",
-                           "libpython3.10.so.1.0", "libpython3.so", NULL};
-    for (int i = 0; i < (int)(sizeof(names) / sizeof(names[0])); i++) {
-        if (names[i] && dlopen(names[i], RTLD_NOW | RTLD_GLOBAL)) return;
-    }
-}
-
 static int load(void) {
     if (g_lib) return 1;
-    Dl_info info;
-    if (!dladdr((void *)&load, &info) || !info.dli_fname) return 0;
-    char path[4096];
-    strncpy(path, info.dli_fname, sizeof(path) - 64);
-    path[sizeof(path) - 64] = '\0';
-    char *slash = strrchr(path, '/');
-    if (slash) slash[1] = '\0'; else path[0] = '\0';
-    strcat(path, "pythonfmu3-export.so");
-    ensure_python();
-    g_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    g_lib = open_beside_guard((void *)&load, "pythonfmu3-export.so");
     if (!g_lib) return 0;
-    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);   /* the pool outlives an unload */
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
     EACH_FUNCTION(LOAD)
 #undef LOAD
@@ -154,15 +130,6 @@ static fmi3Status map(Guard *g, fmi3Status s, const char *fn) {
     fmi3Status name params { GUARD(#name) return map(G, p_##name args, #name); }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
-
-static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
-
-static char *copy(const char *s) {
-    size_t n = strlen(s ? s : "") + 1;
-    char *d = (char *)malloc(n);
-    if (d) memcpy(d, s ? s : "", n);
-    return d;
-}
 
 static void destroy(Guard *g) {
     free(g->token);
