@@ -191,9 +191,10 @@ def test_ctrl_c_leaves_a_state_the_same_command_resumes(fmu_dir, tmp_path):
 @pytest.mark.slow
 def test_ten_thousand_short_runs(fmu_dir, tmp_path):
     """10,000 velocity_step runs of 0.02 s on the local cluster (2 workers): all finish, the index has every
-    run, each worker's RSS grows by less than 50 MB (measured here: about 20 MB, 80 runs/s)."""
+    run, each worker's RSS grows by less than 50 MB (the issue's bound) and here by less than 10 MB (measured:
+    2 MB, 109 runs/s; a client that kept every finished future alive made it 32 MB)."""
     points = [dict(stop_time=0.02, reference=5.0 + 55.0 * i / 9999) for i in range(10_000)]
     res = run_sweep("velocity_step", points, tmp_path, workers=2, fmu_dir=fmu_dir, progress=False)
     assert res.failed == 0 and res.new_runs == 10_000
     assert len(index_rows(tmp_path)) == 10_000
-    assert res.worker_rss_mb and all(b - a < 50.0 for a, b in res.worker_rss_mb.values()), res.memory_line()
+    assert res.worker_rss_mb and all(b - a < 10.0 for a, b in res.worker_rss_mb.values()), res.memory_line()

@@ -512,7 +512,8 @@ def _completed(client, futures, ctrl_c):
         done = pending.next_batch(block=False)
         if not done:
             time.sleep(POLL_S)
-        yield from done
+        while done:                    # hand each one over and drop it here, so its result can be released
+            yield done.pop(0)
 
 
 def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) -> None:
@@ -522,7 +523,7 @@ def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) ->
     futures = {client.submit(run_batch, name, b, blob_future, retries=RETRIES_PER_BATCH, pure=False): b
                for b in batches}
     last_index = time.perf_counter()
-    for fut in _completed(client, list(futures), ctrl_c):
+    for fut in _completed(client, futures, ctrl_c):   # as_completed copies the keys; no list keeps results alive
         if ctrl_c is not None and ctrl_c.pressed:
             raise KeyboardInterrupt
         batch = futures.pop(fut)
