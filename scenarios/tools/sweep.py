@@ -354,16 +354,20 @@ class _Writer:
     def write(self, res: dict) -> dict:
         rec = res["record"]
         rid = rec["id"]
+        # one-line JSON: json's C encoder (an indented file takes its Python encoder, 4 times slower, and
+        # the client's time is taken from the workers on a small machine); the record's text goes to both
+        # its file and the index
+        text = json.dumps(rec, default=float)
         if rec["status"] == "ok":
             (self.runs / f"{rid}.csv").write_text(res["csv"])
-            (self.runs / f"{rid}.meta.json").write_text(json.dumps(res["meta"], indent=1, default=float))
+            (self.runs / f"{rid}.meta.json").write_text(json.dumps(res["meta"], default=float))
             target = self.runs / f"{rid}.json"
         else:
             target = self.runs / f"{rid}.failed.json"
         tmp = target.with_suffix(".tmp")
-        tmp.write_text(json.dumps(rec, indent=1, default=float))
+        tmp.write_text(text)
         tmp.replace(target)                          # atomic: a half-written result never counts as done
-        self.jsonl.write(json.dumps(rec, default=float) + "\n")
+        self.jsonl.write(text + "\n")
         return rec
 
     def close(self) -> None:
