@@ -316,3 +316,58 @@ def test_ten_thousand_cycles(fmu3_dir):
     cycles = json.loads(out.stdout.strip().splitlines()[-1])["cycles"]
     print("FMI 3.0 Servovalve, 10,000 instantiate/free cycles:", cycles)
     assert cycles["path_growth"] == 0 and cycles["rss_kb"] < 5 * 1024, cycles
+
+
+PLAIN_SLAVE = '''
+import math
+from pythonfmu3 import Fmi3Slave, Fmi3Causality, Fmi3Variability, Float64, Fmi3Initial
+
+class Plain(Fmi3Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.time, self.u, self.y = 0.0, 0.0, 0.0
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous))
+        self.register_variable(Float64("u", causality=Fmi3Causality.input, variability=Fmi3Variability.continuous))
+        self.register_variable(Float64("y", causality=Fmi3Causality.output, variability=Fmi3Variability.continuous,
+                                       initial=Fmi3Initial.calculated))
+
+    def do_step(self, t, h):
+        if not math.isfinite(self.u):
+            raise ValueError("u is not finite")
+        self.y = 2.0 * self.u
+        return True
+'''
+
+PLAIN_HOST = """
+import math, sys, fmpy
+from fmpy import read_model_description
+from fmpy.fmi3 import FMU3Slave
+path = sys.argv[1]
+md = read_model_description(path)
+s = FMU3Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier="Plain", instanceName="p")
+s.instantiate(logMessage=lambda *a: None); s.enterInitializationMode(); s.exitInitializationMode()
+s.setFloat64([1], [math.nan])
+for _ in range(2):
+    try:
+        s.doStep(0.0, 0.1)
+    except Exception:
+        pass
+s.freeInstance()
+sys.exit(3)
+"""
+
+
+@pytest.mark.slow
+def test_plain_pythonfmu3_still_needs_the_guard(tmp_path):
+    """The measurement behind fmi3_guard.c, kept as a canary: a plain pythonfmu3 FMU whose do_step raises,
+    stepped again and freed, kills its host.  If this starts to pass through with exit code 3, pythonfmu3 has
+    fixed its double release: revisit the guard and the README's "Error contract, measured"."""
+    from pythonfmu3.builder import FmuBuilder
+
+    script = tmp_path / "Plain.py"
+    script.write_text(PLAIN_SLAVE)
+    fmu = FmuBuilder.build_FMU(script, dest=tmp_path)
+    out = run_python(PLAIN_HOST, str(fmu), timeout=120)
+    assert out.returncode != 3, "pythonfmu3 no longer crashes its host after an exception: revisit fmi3_guard.c"
+    assert out.returncode < 0 or out.returncode > 128, (out.returncode, out.stderr[-2000:])
