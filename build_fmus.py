@@ -235,6 +235,9 @@ except Exception as _exc:  # noqa: BLE001 -- reported at instantiation
 
     class Fmi3Slave:
         def __init__(self, **kwargs):
+            import sys
+            if sys.path and sys.path[0] == kwargs.get("resources"):    # pythonfmu3 put it there
+                del sys.path[0]
             raise ImportError("the FMU's Python code cannot be imported in this process: " + _WHY)
 
 

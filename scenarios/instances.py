@@ -200,9 +200,10 @@ class InstancePool:
 
     def take(self, name: str, file: FMUFile) -> Instance:
         free = self._free.get(self.key(file, name)) if self.enabled else None
-        if not free:
+        try:
+            inst = free.pop()                     # pop, not test-then-pop: threads may share the pool
+        except (AttributeError, IndexError):
             return Instance(name, file)
-        inst = free.pop()
         inst.k, inst.failed = 1, False        # what the new run's plan sets again
         inst.messages.clear()
         return inst

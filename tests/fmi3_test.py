@@ -371,3 +371,72 @@ def test_plain_pythonfmu3_still_needs_the_guard(tmp_path):
     out = run_python(PLAIN_HOST, str(fmu), timeout=120)
     assert out.returncode != 3, "pythonfmu3 no longer crashes its host after an exception: revisit fmi3_guard.c"
     assert out.returncode < 0 or out.returncode > 128, (out.returncode, out.stderr[-2000:])
+
+
+GUARD_EDGES = """
+import json, math, sys, fmpy
+from ctypes import byref
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave, fmi3Float32, fmi3ValueReference
+d = sys.argv[1]
+def slave(name, inst):
+    path = f"{d}/{name}.fmu"
+    md = read_model_description(path)
+    s = FMU3Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=inst)
+    s.instantiate(logMessage=lambda *a: None)
+    return s, {v.name: v.valueReference for v in md.modelVariables}
+def status(call):
+    try:
+        call()
+        return 0
+    except FMICallException as exc:
+        return exc.status
+report = {}
+# a function pythonfmu3 does not implement: fmi3Error, and the instance goes on
+s, vr = slave("Servovalve", "a")
+s.enterInitializationMode(startTime=0.0); s.exitInitializationMode()
+report["float32"] = status(lambda: s.fmi3GetFloat32(s.component, (fmi3ValueReference * 0)(), 0, (fmi3Float32 * 0)(), 0))
+s.setFloat64([vr["u"]], [1.0]); s.doStep(0.0, 1e-3)
+report["after_float32_x_v"] = s.getFloat64([vr["x_v"]])[0]
+# a state freed twice
+state = s.getFMUState()
+s.freeFMUState(state); s.freeFMUState(state)
+report["freed_twice"] = True
+s.terminate(); s.freeInstance()
+# debug-logging categories do not hide an adapter's error from the guard
+v, vrv = slave("ProportionalValve", "b")
+v.setDebugLogging(True, ["logStatusWarning"])
+v.enterInitializationMode(startTime=0.0)
+v.setFloat64([vrv["spool_mass"]], [0.0])
+report["categories_exit"] = status(v.exitInitializationMode)
+v.freeInstance()
+# a fatal error during recovery sticks: a failed cylinder given a gear motor's state
+c, vrc = slave("Cylinder", "c")
+c.enterInitializationMode(startTime=0.0); c.exitInitializationMode()
+m, _ = slave("GearMotor", "m")
+m.enterInitializationMode(startTime=0.0); m.exitInitializationMode()
+foreign = m.getFMUState()
+c.setFloat64([vrc["Q_A"]], [math.nan])
+report["nan_step"] = status(lambda: c.doStep(0.0, 1e-4))
+report["foreign_state"] = status(lambda: c.setFMUState(foreign))
+report["reset_after"] = status(c.reset)
+c.enterInitializationMode(startTime=0.0); c.exitInitializationMode(); c.doStep(0.0, 1e-4)
+c.terminate(); c.freeInstance()
+m.freeFMUState(foreign); m.terminate(); m.freeInstance()
+print(json.dumps(report))
+sys.exit(3)
+"""
+
+
+def test_guard_edges(fmu3_dir):
+    """What pythonfmu3 leaves unimplemented is fmi3Error (not an abort of the host); a state freed twice is
+    harmless; debug-logging categories do not hide an error; a failed cylinder given a gear motor's state
+    refuses it with fmi3Error (not fatal, not half-applied) and a reset brings it back."""
+    out = run_python(GUARD_EDGES, str(fmu3_dir))
+    assert out.returncode == 3, out.stderr[-3000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["float32"] == 3 and r["after_float32_x_v"] > 0 and r["freed_twice"]
+    assert r["categories_exit"] == 3
+    assert r["nan_step"] == 3 and r["foreign_state"] == 3 and r["reset_after"] == 0, r

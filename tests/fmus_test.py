@@ -330,3 +330,36 @@ def test_error_then_restore_a_saved_state(fmu_dir):
     for x in (s, ok):
         x.terminate()
         x.freeInstance()
+
+
+def test_categories_do_not_hide_errors_and_a_foreign_state_is_refused(fmu_dir):
+    """Debug logging restricted to some categories still lets the guard see an adapter's error; a gear
+    motor's state given to a cylinder is refused with fmi2Error (not fatal) and a reset brings it back."""
+    v, vrv = _slave(fmu_dir, "ProportionalValve", "cat")
+    v.instantiate()
+    v.setDebugLogging(True, ["logStatusWarning"])
+    v.setupExperiment(startTime=0.0)
+    v.enterInitializationMode()
+    v.setReal([vrv["spool_mass"]], [0.0])
+    with pytest.raises(FMICallException) as exc:
+        v.exitInitializationMode()
+    assert exc.value.status == 3
+    v.freeInstance()
+    c, vrc = _slave(fmu_dir, "Cylinder", "cyl")
+    m, _ = _slave(fmu_dir, "GearMotor", "motor")
+    _init(c, vrc)
+    _init(m, _)
+    foreign = m.getFMUstate()
+    with pytest.raises(FMICallException) as exc:
+        c.setFMUstate(foreign)
+    assert exc.value.status == 3
+    c.reset()
+    c.setupExperiment(startTime=0.0)
+    c.enterInitializationMode()
+    c.exitInitializationMode()
+    c.doStep(0.0, 1e-4)
+    for x in (c, m):
+        x.terminate()
+    m.freeFMUstate(foreign)
+    for x in (c, m):
+        x.freeInstance()

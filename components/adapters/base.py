@@ -328,12 +328,26 @@ class HydroSlave(_RuntimeSlave):
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        by_name = {v.name: v for v in self.vars.values()}
-        for name, value in state.items():
-            var = by_name.get(name)
-            if var is not None and var.setter is not None:
-                var.setter(value)
-        self.fmu_time = state.get("__time__", self.fmu_time)
-        if self.physics is None and self.PHYSICS is not None:   # restored before initialisation
-            self.physics = self.PHYSICS(self.parameter_set())
-        self.restore_internal(state.get("__internal__", []))
+        """Restore a state from :meth:`_get_fmu_state`; a state of another FMU (or another build with other
+        variables) is refused with an error message, not half-applied (and never an exception through
+        pythonfmu, which would make the call fatal)."""
+        try:
+            by_name = {v.name: v for v in self.vars.values()}
+            if not isinstance(state, dict) or not set(by_name) <= set(state) or "__internal__" not in state:
+                self.fail(f"{self.instance_name}: the FMU state to restore is not a state of this "
+                          f"{type(self).__name__} FMU")
+            for name, value in state.items():
+                var = by_name.get(name)
+                if var is not None and var.setter is not None:
+                    var.setter(value)
+            self.fmu_time = state.get("__time__", self.fmu_time)
+            if self.physics is None and self.PHYSICS is not None:   # restored before initialisation
+                self.physics = self.PHYSICS(self.parameter_set())
+            try:
+                self.restore_internal(state.get("__internal__", []))
+            except (TypeError, ValueError, IndexError, KeyError) as exc:
+                self.fail(f"{self.instance_name}: the FMU state to restore does not fit this "
+                          f"{type(self).__name__} FMU ({type(exc).__name__}: {exc})")
+        except FMUInputError:
+            if not self.guarded:
+                raise

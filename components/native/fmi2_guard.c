@@ -85,11 +85,12 @@ FN(fmi2DoStep) FN(fmi2CancelStep) FN(fmi2GetStatus) FN(fmi2GetRealStatus) FN(fmi
 FN(fmi2GetBooleanStatus) FN(fmi2GetStringStatus)
 #undef FN
 
-static int load(void) {
-    if (g_lib) return 1;
-    g_lib = open_beside_guard((void *)&load, "pythonfmu-export.so");
-    if (!g_lib) return 0;
-#define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
+static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
+
+static void load_once(void) {
+    void *lib = open_beside_guard((void *)&load_once, "pythonfmu-export.so");
+    if (!lib) return;
+#define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
     LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
     LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode) LOAD(fmi2Terminate) LOAD(fmi2Reset) LOAD(fmi2GetReal) LOAD(fmi2GetInteger)
@@ -100,9 +101,15 @@ static int load(void) {
     LOAD(fmi2DoStep) LOAD(fmi2CancelStep) LOAD(fmi2GetStatus) LOAD(fmi2GetRealStatus) LOAD(fmi2GetIntegerStatus)
     LOAD(fmi2GetBooleanStatus) LOAD(fmi2GetStringStatus)
 #undef LOAD
-    p_finalize = (void (*)(void))dlsym(g_lib, "finalizePythonInterpreter");
+    p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
     atexit(release_pythonfmu_state);
-    return p_fmi2Instantiate != NULL;
+    g_lib = lib;
+}
+
+/* once per process, also when a host instantiates from several threads at the same time */
+static int load(void) {
+    pthread_once(&g_load_once, load_once);
+    return g_lib != NULL && p_fmi2Instantiate != NULL;
 }
 
 /* pythonfmu logs through this: remember errors, pass everything on to the host */
@@ -237,14 +244,28 @@ void fmi2FreeInstance(fmi2Component c) {
        release them again in its destructor: leave that instance alone (a small leak) */
     if (G->failed == BROKEN) { destroy(G); return; }
     G->cb = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
+    Guard *evicted = NULL;
     pthread_mutex_lock(&g_pool_lock);
-    int pooled = g_pool_size < pool_limit() && strlen(G->name) < sizeof(G->name) - 1;
+    int limit = pool_limit();
+    int pooled = limit > 0 && strlen(G->name) < sizeof(G->name) - 1;
     if (pooled) {
+        if (g_pool_size >= limit) {
+            /* full: the oldest goes (kept ones of a deleted extraction folder would never match again) */
+            Guard **link = &g_pool;
+            while ((*link)->next) link = &(*link)->next;
+            evicted = *link;
+            *link = NULL;
+            g_pool_size--;
+        }
         G->next = g_pool;
         g_pool = G;
         g_pool_size++;
     }
     pthread_mutex_unlock(&g_pool_lock);
+    if (evicted) {
+        p_fmi2FreeInstance(evicted->inner);
+        destroy(evicted);
+    }
     if (!pooled) {
         p_fmi2FreeInstance(G->inner);
         destroy(G);
@@ -254,7 +275,10 @@ void fmi2FreeInstance(fmi2Component c) {
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     GUARD("fmi2SetDebugLogging")
     G->host_logging = on;
-    return map(G, p_fmi2SetDebugLogging(G->inner, fmi2True, on ? n : 0, on ? cat : NULL), "fmi2SetDebugLogging");
+    (void)n; (void)cat;
+    /* pythonfmu filters messages by the categories, and this layer sees an adapter's error only in the
+       log: pythonfmu keeps logging everything, the host's switch filters here */
+    return map(G, p_fmi2SetDebugLogging(G->inner, fmi2True, 0, NULL), "fmi2SetDebugLogging");
 }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
                                fmi2Real t1) {
@@ -276,7 +300,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     int was = G->failed;
     G->failed = OK;
     fmi2Status s = map(G, p_fmi2Reset(G->inner), "fmi2Reset");
-    if (s != fmi2OK && s != fmi2Warning && was) G->failed = was;
+    if (s != fmi2OK && s != fmi2Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
     return s;
 }
 
@@ -305,7 +329,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     int was = G->failed;
     G->failed = OK;
     fmi2Status r = map(G, p_fmi2SetFMUstate(G->inner, s), "fmi2SetFMUstate");
-    if (r != fmi2OK && r != fmi2Warning && was) G->failed = was;
+    if (r != fmi2OK && r != fmi2Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
     return r;
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {

@@ -19,8 +19,8 @@
  *   - keeps freed instances in a small pool and hands them out again, reset, to the next instantiation
  *     with the same name, token, resource path and visibility (each pythonfmu3 instantiation otherwise
  *     leaves about 0.8 kB behind), so a host that instantiates and frees in a loop does not grow.
- * The functions without a special rule are one FORWARD line each, for every function of the standard's
- * fmi3FunctionTypes.h, in its order.
+ * The functions without a special rule are one FORWARD line each (or REFUSE, for what pythonfmu3 does not
+ * implement), for every function of the standard's fmi3FunctionTypes.h, in its order.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -79,16 +79,23 @@ static void release_pythonfmu_state(void) {
 EACH_FUNCTION(FN)
 #undef FN
 
-static int load(void) {
-    if (g_lib) return 1;
-    g_lib = open_beside_guard((void *)&load, "pythonfmu3-export.so");
-    if (!g_lib) return 0;
-#define LOAD(name) p_##name = (name##TYPE *)dlsym(g_lib, #name);
+static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
+
+static void load_once(void) {
+    void *lib = open_beside_guard((void *)&load_once, "pythonfmu3-export.so");
+    if (!lib) return;
+#define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
     EACH_FUNCTION(LOAD)
 #undef LOAD
-    p_finalize = (void (*)(void))dlsym(g_lib, "finalizePythonInterpreter");
+    p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
     atexit(release_pythonfmu_state);
-    return p_fmi3InstantiateCoSimulation != NULL;
+    g_lib = lib;
+}
+
+/* once per process, also when a host instantiates from several threads at the same time */
+static int load(void) {
+    pthread_once(&g_load_once, load_once);
+    return g_lib != NULL && p_fmi3InstantiateCoSimulation != NULL;
 }
 
 /* pythonfmu3 logs through this: remember errors, pass the rest on to the host */
@@ -180,6 +187,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     if (g) {
         attach(g, instanceEnvironment, logMessage, loggingOn);
         if (p_fmi3Reset(g->inner) == fmi3OK && !g->error_logged) {
+            p_fmi3SetDebugLogging(g->inner, fmi3True, 0, NULL);   /* whatever the last host asked for */
             g->next = NULL;
             return g;
         }
@@ -226,14 +234,28 @@ void fmi3FreeInstance(fmi3Instance instance) {
     if (instance == NULL) return;
     if (G->failed == BROKEN) { destroy(G); return; }   /* pythonfmu3 would release its objects twice */
     G->logger = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
+    Guard *evicted = NULL;
     pthread_mutex_lock(&g_pool_lock);
-    int pooled = g_pool_size < pool_limit() && strlen(G->name) < sizeof(G->name) - 1;
+    int limit = pool_limit();
+    int pooled = limit > 0 && strlen(G->name) < sizeof(G->name) - 1;
     if (pooled) {
+        if (g_pool_size >= limit) {
+            /* full: the oldest goes (kept ones of a deleted extraction folder would never match again) */
+            Guard **link = &g_pool;
+            while ((*link)->next) link = &(*link)->next;
+            evicted = *link;
+            *link = NULL;
+            g_pool_size--;
+        }
         G->next = g_pool;
         g_pool = G;
         g_pool_size++;
     }
     pthread_mutex_unlock(&g_pool_lock);
+    if (evicted) {
+        p_fmi3FreeInstance(evicted->inner);
+        destroy(evicted);
+    }
     if (!pooled) {
         p_fmi3FreeInstance(G->inner);
         destroy(G);
@@ -243,9 +265,11 @@ void fmi3FreeInstance(fmi3Instance instance) {
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
     GUARD("fmi3SetDebugLogging")
+    (void)nCategories; (void)categories;
+    /* pythonfmu3 filters every message by the categories, errors included, and this layer sees an
+       adapter's error only in the log: pythonfmu3 keeps logging everything, the host's switch filters here */
     G->host_logging = loggingOn;
-    return map(G, p_fmi3SetDebugLogging(G->inner, fmi3True, loggingOn ? nCategories : 0, loggingOn ? categories : NULL),
-               "fmi3SetDebugLogging");
+    return map(G, p_fmi3SetDebugLogging(G->inner, fmi3True, 0, NULL), "fmi3SetDebugLogging");
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
@@ -253,7 +277,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     int was = G->failed;
     G->failed = OK;
     fmi3Status s = map(G, p_fmi3Reset(G->inner), "fmi3Reset");
-    if (s != fmi3OK && s != fmi3Warning && was) G->failed = was;
+    if (s != fmi3OK && s != fmi3Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
     return s;
 }
 
@@ -262,66 +286,101 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     int was = G->failed;
     G->failed = OK;
     fmi3Status s = map(G, p_fmi3SetFMUState(G->inner, FMUState), "fmi3SetFMUState");
-    if (s != fmi3OK && s != fmi3Warning && was) G->failed = was;
+    if (s != fmi3OK && s != fmi3Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
     return s;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     GUARD_RECOVER("fmi3FreeFMUState")
-    return p_fmi3FreeFMUState(G->inner, FMUState) == fmi3OK ? fmi3OK : fmi3Error;
+    if (FMUState == NULL || *FMUState == NULL) return fmi3OK;   /* nothing to free (FMI 3.0: a no-op) */
+    fmi3Status s = p_fmi3FreeFMUState(G->inner, FMUState) == fmi3OK ? fmi3OK : fmi3Error;
+    *FMUState = NULL;                                          /* a second free is then harmless */
+    return s;
 }
+
+/* FMI 3.0 lets the host pass a state to be overwritten; pythonfmu3 would make a new one and lose the old */
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    GUARD("fmi3GetFMUState")
+    if (FMUState == NULL) { say(G, fmi3Error, "fmi3GetFMUState: FMUState is NULL"); return fmi3Error; }
+    if (*FMUState != NULL) { p_fmi3FreeFMUState(G->inner, FMUState); *FMUState = NULL; }
+    return map(G, p_fmi3GetFMUState(G->inner, FMUState), "fmi3GetFMUState");
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
+                                   fmi3FMUState *FMUState) {
+    GUARD("fmi3DeserializeFMUState")
+    if (FMUState == NULL) { say(G, fmi3Error, "fmi3DeserializeFMUState: FMUState is NULL"); return fmi3Error; }
+    if (*FMUState != NULL) { p_fmi3FreeFMUState(G->inner, FMUState); *FMUState = NULL; }
+    return map(G, p_fmi3DeserializeFMUState(G->inner, serializedState, size, FMUState), "fmi3DeserializeFMUState");
+}
+
+/* pythonfmu3 copies ``size`` bytes whatever the state's own length: ask for that length first */
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
+                                 size_t size) {
+    GUARD("fmi3SerializeFMUState")
+    size_t needed = 0;
+    fmi3Status s = map(G, p_fmi3SerializedFMUStateSize(G->inner, FMUState, &needed), "fmi3SerializedFMUStateSize");
+    if (s > fmi3Warning) return s;
+    if (size < needed) { say(G, fmi3Error, "fmi3SerializeFMUState: buffer smaller than fmi3SerializedFMUStateSize"); return fmi3Error; }
+    return map(G, p_fmi3SerializeFMUState(G->inner, FMUState, serializedState, needed), "fmi3SerializeFMUState");
+}
+
+/* what pythonfmu3 0.3.4 leaves unimplemented throws a C++ exception through its C interface, which aborts
+   the host: answered here with fmi3Error (the instance stays usable) */
+#define REFUSE(name, params)                                                                   \
+    fmi3Status name params {                                                                   \
+        if (instance != NULL) say(G, fmi3Error, #name " is not supported by this FMU");        \
+        return fmi3Error;                                                                      \
+    }
 
 FORWARD(fmi3EnterInitializationMode, (fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime), (G->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
 FORWARD(fmi3ExitInitializationMode, (fmi3Instance instance), (G->inner))
 FORWARD(fmi3EnterEventMode, (fmi3Instance instance), (G->inner))
 FORWARD(fmi3Terminate, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3GetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3GetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues))
 FORWARD(fmi3GetFloat64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int8 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt8 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int16 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt16 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3GetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int8 values[], size_t nValues))
+REFUSE(fmi3GetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt8 values[], size_t nValues))
+REFUSE(fmi3GetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int16 values[], size_t nValues))
+REFUSE(fmi3GetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt16 values[], size_t nValues))
 FORWARD(fmi3GetInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3GetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt32 values[], size_t nValues))
 FORWARD(fmi3GetInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3GetUInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3GetBoolean, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Boolean values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3GetString, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3String values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues), (G->inner, valueReferences, nValueReferences, valueSizes, values, nValues))
-FORWARD(fmi3GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Clock values[]), (G->inner, valueReferences, nValueReferences, values))
-FORWARD(fmi3SetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues))
+REFUSE(fmi3GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Clock values[]))
+REFUSE(fmi3SetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float32 values[], size_t nValues))
 FORWARD(fmi3SetFloat64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int8 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt8 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int16 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt16 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3SetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int8 values[], size_t nValues))
+REFUSE(fmi3SetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt8 values[], size_t nValues))
+REFUSE(fmi3SetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int16 values[], size_t nValues))
+REFUSE(fmi3SetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt16 values[], size_t nValues))
 FORWARD(fmi3SetInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
+REFUSE(fmi3SetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt32 values[], size_t nValues))
 FORWARD(fmi3SetInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3SetUInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3SetBoolean, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Boolean values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
 FORWARD(fmi3SetString, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3String values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[], size_t nValues), (G->inner, valueReferences, nValueReferences, valueSizes, values, nValues))
-FORWARD(fmi3SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Clock values[]), (G->inner, valueReferences, nValueReferences, values))
-FORWARD(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference, size_t* nDependencies), (G->inner, valueReference, nDependencies))
-FORWARD(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies), (G->inner, dependent, elementIndicesOfDependent, independents, elementIndicesOfIndependents, dependencyKinds, nDependencies))
-FORWARD(fmi3GetFMUState, (fmi3Instance instance, fmi3FMUState* FMUState), (G->inner, FMUState))
+REFUSE(fmi3SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[], size_t nValues))
+REFUSE(fmi3SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Clock values[]))
+REFUSE(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference, size_t* nDependencies))
+REFUSE(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies))
 FORWARD(fmi3SerializedFMUStateSize, (fmi3Instance instance, fmi3FMUState FMUState, size_t* size), (G->inner, FMUState, size))
-FORWARD(fmi3SerializeFMUState, (fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size), (G->inner, FMUState, serializedState, size))
-FORWARD(fmi3DeserializeFMUState, (fmi3Instance instance, const fmi3Byte serializedState[], size_t size, fmi3FMUState* FMUState), (G->inner, serializedState, size, FMUState))
 FORWARD(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), (G->inner, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity))
-FORWARD(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), (G->inner, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity))
+REFUSE(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity))
 FORWARD(fmi3EnterConfigurationMode, (fmi3Instance instance), (G->inner))
 FORWARD(fmi3ExitConfigurationMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]), (G->inner, valueReferences, nValueReferences, intervals, qualifiers))
-FORWARD(fmi3GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]), (G->inner, valueReferences, nValueReferences, counters, resolutions, qualifiers))
-FORWARD(fmi3GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 shifts[]), (G->inner, valueReferences, nValueReferences, shifts))
-FORWARD(fmi3GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]), (G->inner, valueReferences, nValueReferences, counters, resolutions))
-FORWARD(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 intervals[]), (G->inner, valueReferences, nValueReferences, intervals))
-FORWARD(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), (G->inner, valueReferences, nValueReferences, counters, resolutions))
-FORWARD(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 shifts[]), (G->inner, valueReferences, nValueReferences, shifts))
-FORWARD(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), (G->inner, valueReferences, nValueReferences, counters, resolutions))
-FORWARD(fmi3EvaluateDiscreteStates, (fmi3Instance instance), (G->inner))
+REFUSE(fmi3GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]))
+REFUSE(fmi3GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]))
+REFUSE(fmi3GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 shifts[]))
+REFUSE(fmi3GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]))
+REFUSE(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 intervals[]))
+REFUSE(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]))
+REFUSE(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 shifts[]))
+REFUSE(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]))
+REFUSE(fmi3EvaluateDiscreteStates, (fmi3Instance instance))
 FORWARD(fmi3UpdateDiscreteStates, (fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate, fmi3Boolean* terminateSimulation, fmi3Boolean* nominalsOfContinuousStatesChanged, fmi3Boolean* valuesOfContinuousStatesChanged, fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime), (G->inner, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime))
 FORWARD(fmi3EnterContinuousTimeMode, (fmi3Instance instance), (G->inner))
 FORWARD(fmi3CompletedIntegratorStep, (fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* enterEventMode, fmi3Boolean* terminateSimulation), (G->inner, noSetFMUStatePriorToCurrentPoint, enterEventMode, terminateSimulation))
@@ -336,4 +395,4 @@ FORWARD(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t* nContin
 FORWARD(fmi3EnterStepMode, (fmi3Instance instance), (G->inner))
 FORWARD(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, orders, values, nValues))
 FORWARD(fmi3DoStep, (fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* eventHandlingNeeded, fmi3Boolean* terminateSimulation, fmi3Boolean* earlyReturn, fmi3Float64* lastSuccessfulTime), (G->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime))
-FORWARD(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime), (G->inner, clockReference, activationTime))
+REFUSE(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime))

@@ -495,9 +495,11 @@ class _CtrlC:
 
     def __exit__(self, *exc):
         import signal
+        import threading
 
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        if threading.current_thread() is threading.main_thread():
+            # a handler installed outside Python reads as None: put Python's default back then
+            signal.signal(signal.SIGINT, self._previous if self._previous is not None else signal.default_int_handler)
         return False
 
 
@@ -526,6 +528,14 @@ def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) ->
     batches = _batches(todo, n_workers)
     futures = {client.submit(run_batch, name, b, blob_future, retries=RETRIES_PER_BATCH, pure=False): b
                for b in batches}
+    try:
+        _collect(client, name, futures, writer, result, bar, ctrl_c)
+    except KeyboardInterrupt:
+        client.cancel(list(futures))           # a cluster of one's own would go on running the rest
+        raise
+
+
+def _collect(client, name, futures, writer, result, bar, ctrl_c) -> None:
     last_index = time.perf_counter()
     for fut in _completed(client, futures, ctrl_c):   # as_completed copies the keys; no list keeps results alive
         if ctrl_c is not None and ctrl_c.pressed:
