@@ -212,3 +212,42 @@ print(json.dumps(report))
 
 def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir):
     assert_every_fmu(RESET, fmu_dir, reset_equals_fresh=True, first_equals_fresh=True, moved=True)
+
+
+POOL_EVICTION = """
+import os, sys, fmpy
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+path, fmi = sys.argv[1], sys.argv[2]
+md = read_model_description(path)
+unzip = fmpy.extract(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+def run(name):
+    cls = FMU3Slave if fmi == "3" else FMU2Slave
+    s = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    s.instantiate()
+    if fmi == "3":
+        s.enterInitializationMode(startTime=0.0); s.setFloat64([vr["u"]], [2.0]); s.exitInitializationMode()
+        s.doStep(0.0, 1e-3); x = s.getFloat64([vr["x_v"]])[0]
+    else:
+        s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.setReal([vr["u"]], [2.0])
+        s.exitInitializationMode(); s.doStep(0.0, 1e-3); x = s.getReal([vr["x_v"]])[0]
+    s.terminate(); s.freeInstance()
+    return x
+xs = [run(n) for n in "abcdefg"] + [run(n) for n in "gfedcba"]     # 7 names through a pool of 2
+assert len(set(xs)) == 1, xs
+print("ok", xs[0])
+sys.exit(3)
+"""
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_full_instance_pool_evicts_its_oldest(fmu_dir, fmi):
+    """Seven instance names through a pool of two (HYDROSERVO_INSTANCE_POOL=2): the oldest kept instance is
+    freed to make room, reused ones give a fresh instance's result, the process exits with its own code."""
+    import os
+    path = (fmu_dir / "fmi3" if fmi == 3 else fmu_dir) / "Servovalve.fmu"
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(POOL_EVICTION), str(path), str(fmi)],
+                         capture_output=True, text=True, timeout=120, env=dict(os.environ, HYDROSERVO_INSTANCE_POOL="2"))
+    assert out.returncode == 3 and out.stdout.startswith("ok"), out.stderr[-3000:]

@@ -244,24 +244,9 @@ void fmi2FreeInstance(fmi2Component c) {
        release them again in its destructor: leave that instance alone (a small leak) */
     if (G->failed == BROKEN) { destroy(G); return; }
     G->cb = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
-    Guard *evicted = NULL;
-    pthread_mutex_lock(&g_pool_lock);
-    int limit = pool_limit();
-    int pooled = limit > 0 && strlen(G->name) < sizeof(G->name) - 1;
-    if (pooled) {
-        if (g_pool_size >= limit) {
-            /* full: the oldest goes (kept ones of a deleted extraction folder would never match again) */
-            Guard **link = &g_pool;
-            while ((*link)->next) link = &(*link)->next;
-            evicted = *link;
-            *link = NULL;
-            g_pool_size--;
-        }
-        G->next = g_pool;
-        g_pool = G;
-        g_pool_size++;
-    }
-    pthread_mutex_unlock(&g_pool_lock);
+    Guard *g = G, *evicted = NULL;
+    int pooled;
+    POOL_KEEP(Guard, g, g_pool, g_pool_size, g_pool_lock, pooled, evicted);
     if (evicted) {
         p_fmi2FreeInstance(evicted->inner);
         destroy(evicted);

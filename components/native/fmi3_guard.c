@@ -234,24 +234,9 @@ void fmi3FreeInstance(fmi3Instance instance) {
     if (instance == NULL) return;
     if (G->failed == BROKEN) { destroy(G); return; }   /* pythonfmu3 would release its objects twice */
     G->logger = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
-    Guard *evicted = NULL;
-    pthread_mutex_lock(&g_pool_lock);
-    int limit = pool_limit();
-    int pooled = limit > 0 && strlen(G->name) < sizeof(G->name) - 1;
-    if (pooled) {
-        if (g_pool_size >= limit) {
-            /* full: the oldest goes (kept ones of a deleted extraction folder would never match again) */
-            Guard **link = &g_pool;
-            while ((*link)->next) link = &(*link)->next;
-            evicted = *link;
-            *link = NULL;
-            g_pool_size--;
-        }
-        G->next = g_pool;
-        g_pool = G;
-        g_pool_size++;
-    }
-    pthread_mutex_unlock(&g_pool_lock);
+    Guard *g = G, *evicted = NULL;
+    int pooled;
+    POOL_KEEP(Guard, g, g_pool, g_pool_size, g_pool_lock, pooled, evicted);
     if (evicted) {
         p_fmi3FreeInstance(evicted->inner);
         destroy(evicted);

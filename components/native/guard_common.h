@@ -7,6 +7,7 @@
 #define HYDROSERVO_GUARD_COMMON_H
 
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -45,6 +46,30 @@ static void *open_beside_guard(void *anchor, const char *name) {
     if (lib) dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
     return lib;
 }
+
+/* Keep guard record ``g`` (a struct with ``char name[]`` and ``next``) in the pool ``pool`` of ``size``
+   entries under ``lock``, newest first: ``pooled`` says whether it was kept (not when the pool is off or the
+   name did not fit), ``evicted`` is the oldest entry taken out because the pool was full (kept ones of a
+   deleted extraction folder would never match again), or NULL.  The caller frees what was not kept. */
+#define POOL_KEEP(T, g, pool, size, lock, pooled, evicted)                                     \
+    do {                                                                                       \
+        pthread_mutex_lock(&(lock));                                                           \
+        int limit_ = pool_limit();                                                             \
+        (pooled) = limit_ > 0 && strlen((g)->name) < sizeof((g)->name) - 1;                    \
+        if (pooled) {                                                                          \
+            if ((size) >= limit_) {                                                            \
+                T **link_ = &(pool);                                                           \
+                while ((*link_)->next) link_ = &(*link_)->next;                                \
+                (evicted) = *link_;                                                            \
+                *link_ = NULL;                                                                 \
+                (size)--;                                                                      \
+            }                                                                                  \
+            (g)->next = (pool);                                                                \
+            (pool) = (g);                                                                      \
+            (size)++;                                                                          \
+        }                                                                                      \
+        pthread_mutex_unlock(&(lock));                                                         \
+    } while (0)
 
 static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
 
