@@ -199,10 +199,11 @@ class InstancePool:
         return (file.path, file.mtime, name)
 
     def take(self, name: str, file: FMUFile) -> Instance:
-        free = self._free.get(self.key(file, name)) if self.enabled else None
-        try:
-            inst = free.pop()                     # pop, not test-then-pop: threads may share the pool
-        except (AttributeError, IndexError):
+        try:                                      # pop, not test-then-pop: threads may share the pool
+            inst = self._free.get(self.key(file, name), []).pop() if self.enabled else None
+        except IndexError:
+            inst = None
+        if inst is None:
             return Instance(name, file)
         inst.k, inst.failed = 1, False        # what the new run's plan sets again
         inst.messages.clear()

@@ -134,8 +134,8 @@ def test_state_save_restore_is_bit_identical(fmu3_dir, name):
 ])
 def test_bad_parameters_give_fmi3error_with_message(fmu3_dir, name, param, value, text):
     s, vr = _slave(fmu3_dir, name)
-    other, _ = _slave(fmu3_dir, "Servovalve", "other")
-    _init(other, _slave(fmu3_dir, "Servovalve")[1], inputs={"u": 1.0})
+    other, vr_other = _slave(fmu3_dir, "Servovalve", "other")
+    _init(other, vr_other, inputs={"u": 1.0})
     messages = []
     s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: messages.append((st, msg.decode())))
     s.enterInitializationMode(startTime=0.0)

@@ -346,9 +346,9 @@ def test_categories_do_not_hide_errors_and_a_foreign_state_is_refused(fmu_dir):
     assert exc.value.status == 3
     v.freeInstance()
     c, vrc = _slave(fmu_dir, "Cylinder", "cyl")
-    m, _ = _slave(fmu_dir, "GearMotor", "motor")
+    m, vrm = _slave(fmu_dir, "GearMotor", "motor")
     _init(c, vrc)
-    _init(m, _)
+    _init(m, vrm)
     foreign = m.getFMUstate()
     with pytest.raises(FMICallException) as exc:
         c.setFMUstate(foreign)

@@ -507,19 +507,22 @@ class _CtrlC:
 POLL_S = 0.05
 
 
-def _completed(client, futures, ctrl_c):
-    """The futures as they finish; KeyboardInterrupt at once when Ctrl-C was pressed."""
+def _completed(futures, ctrl_c):
+    """The futures as they finish (``as_completed`` copies the keys, and each one is dropped here once handed
+    over, so no list keeps the workers' results alive); KeyboardInterrupt as soon as Ctrl-C was pressed."""
     from dask.distributed import as_completed
 
     pending = as_completed(futures)
-    while not pending.is_empty():
+    done = []
+    while done or not pending.is_empty():
         if ctrl_c is not None and ctrl_c.pressed:
             raise KeyboardInterrupt
-        done = pending.next_batch(block=False)
         if not done:
-            time.sleep(POLL_S)
-        while done:                    # hand each one over and drop it here, so its result can be released
-            yield done.pop(0)
+            done = pending.next_batch(block=False)
+            if not done:
+                time.sleep(POLL_S)
+            continue
+        yield done.pop(0)
 
 
 def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) -> None:
@@ -529,17 +532,16 @@ def _run_batches(client, name, todo, blobs, writer, result, bar, ctrl_c=None) ->
     futures = {client.submit(run_batch, name, b, blob_future, retries=RETRIES_PER_BATCH, pure=False): b
                for b in batches}
     try:
-        _collect(client, name, futures, writer, result, bar, ctrl_c)
+        _collect(name, futures, writer, result, bar, ctrl_c)
     except KeyboardInterrupt:
         client.cancel(list(futures))           # a cluster of one's own would go on running the rest
         raise
 
 
-def _collect(client, name, futures, writer, result, bar, ctrl_c) -> None:
+def _collect(name, futures, writer, result, bar, ctrl_c) -> None:
+    """Write every batch's runs as it comes back (and the index at most every :data:`INDEX_EVERY_S`)."""
     last_index = time.perf_counter()
-    for fut in _completed(client, futures, ctrl_c):   # as_completed copies the keys; no list keeps results alive
-        if ctrl_c is not None and ctrl_c.pressed:
-            raise KeyboardInterrupt
+    for fut in _completed(futures, ctrl_c):
         batch = futures.pop(fut)
         try:
             payload = fut.result()
