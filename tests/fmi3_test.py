@@ -1,5 +1,6 @@
 """The FMI 3.0 editions (fmus/fmi3): the same declarations and results as FMI 2.0, the same error contract,
-the same host patterns (several instances, reset, thousands of instantiations, extraction folders deleted)."""
+the same host patterns (several instances, reset, thousands of instantiations, extraction folders deleted).
+State save/restore and bad parameters run on both editions in fmus_test.py."""
 from __future__ import annotations
 
 import json
@@ -13,12 +14,12 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from components.adapters import FMU_NAMES
 
 from .fmu_inputs import INPUTS
+from .slaves import initialise, open_slave
 
 SIGNAL_SOURCE_START = {"kind": 3.0, "amplitude": 2.0, "frequency": 5.0}   # a sine: y moves
 
@@ -32,21 +33,8 @@ def _start(name):
     return dict(INPUTS[name]) if name != "SignalSource" else dict(SIGNAL_SOURCE_START)
 
 
-def _slave(fmu3_dir, name, instance="a"):
-    path = str(fmu3_dir / f"{name}.fmu")
-    md = read_model_description(path)
-    s = FMU3Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=instance)
-    return s, {v.name: v.valueReference for v in md.modelVariables}
-
-
-def _init(s, vr, params=None, inputs=None, messages=None):
-    log = None if messages is None else (lambda env, status, cat, msg: messages.append((status, msg.decode())))
-    s.instantiate(loggingOn=True, logMessage=log)
-    s.enterInitializationMode(startTime=0.0)
-    for k, v in {**(params or {}), **(inputs or {})}.items():
-        s.setFloat64([vr[k]], [v])
-    s.exitInitializationMode()
+_slave = open_slave
+_init = initialise
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
@@ -97,61 +85,6 @@ def test_simulate_fmu_gives_the_fmi2_result(fmu_dir, fmu3_dir, name):
     assert any(np.any(two[c] != 0) for c in two.dtype.names[1:])       # the inputs reached the outputs
 
 
-@pytest.mark.parametrize("name", [n for n in FMU_NAMES if INPUTS[n]])
-def test_state_save_restore_is_bit_identical(fmu3_dir, name):
-    s, vr = _slave(fmu3_dir, name)
-    inputs = INPUTS[name]
-    _init(s, vr, inputs=inputs)
-    outs = [v for k, v in vr.items() if k not in inputs and v != 0]
-    h = 1e-3
-    for n in range(7):
-        s.doStep(n * h, h)
-    state = s.getFMUState()
-    blob = s.serializeFMUState(state)
-    first = []
-    for n in range(7, 20):
-        s.doStep(n * h, h)
-        first.append(s.getFloat64(outs))
-    s.setFMUState(state)
-    again = []
-    for n in range(7, 20):
-        s.doStep(n * h, h)
-        again.append(s.getFloat64(outs))
-    assert again == first
-    s.setFMUState(s.deserializeFMUState(blob))
-    s.doStep(7 * h, h)
-    assert s.getFloat64(outs) == first[0]
-    s.freeFMUState(state)
-    s.terminate()
-    s.freeInstance()
-
-
-@pytest.mark.parametrize("name, param, value, text", [
-    ("ProportionalValve", "spool_mass", 0.0, "spool_mass = 0 kg"),
-    ("Cylinder", "bulk_modulus", 0.0, "bulk_modulus = 0 Pa"),
-    ("GearMotor", "volume", -1.0, "volume = -1 m3"),
-    ("StateFeedbackController", "sample_time", -5e-3, "sample_time = -0.005 s"),
-])
-def test_bad_parameters_give_fmi3error_with_message(fmu3_dir, name, param, value, text):
-    s, vr = _slave(fmu3_dir, name)
-    other, vr_other = _slave(fmu3_dir, "Servovalve", "other")
-    _init(other, vr_other, inputs={"u": 1.0})
-    messages = []
-    s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: messages.append((st, msg.decode())))
-    s.enterInitializationMode(startTime=0.0)
-    s.setFloat64([vr[param]], [value])
-    with pytest.raises(FMICallException) as exc:
-        s.exitInitializationMode()
-    assert exc.value.status == 3                       # fmi3Error, not fmi3Fatal
-    assert any(st == 3 and text in m for st, m in messages), messages
-    with pytest.raises(FMICallException):              # the instance refuses to go on ...
-        s.doStep(0.0, 1e-3)
-    s.freeInstance()                                   # ... and frees without harming the process
-    other.doStep(0.0, 1e-3)                            # another instance goes on
-    other.terminate()
-    other.freeInstance()
-
-
 @pytest.mark.parametrize("value", [math.nan, math.inf])
 def test_non_finite_input_gives_fmi3error(fmu3_dir, value):
     s, vr = _slave(fmu3_dir, "Cylinder")
@@ -195,55 +128,18 @@ def run_python(code: str, *args: str, timeout: float = 600) -> subprocess.Comple
 
 
 HOST_PATTERNS = """
-import json, os, resource, sys, fmpy
+import json, resource, sys, fmpy
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
-import numpy as np
-d, inputs, source, cycles = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3]), int(sys.argv[4])
-def start(name):
-    return dict(inputs[name]) if name != "SignalSource" else dict(source)
+d, cycles = sys.argv[1], int(sys.argv[2])
 def slave(name, inst, unzip=None):
     path = f"{d}/{name}.fmu"
     md = read_model_description(path)
     s = FMU3Slave(guid=md.guid, unzipDirectory=unzip or fmpy.extract(path),
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst)
     return s, {v.name: v.valueReference for v in md.modelVariables}, md
-def trajectory(s, vr, st, outs):
-    s.enterInitializationMode(startTime=0.0)
-    for k, v in st.items():
-        s.setFloat64([vr[k]], [v])
-    s.exitInitializationMode()
-    rows = [s.getFloat64(outs)]
-    for n in range(25):
-        s.doStep(n * 1e-3, 1e-3)
-        rows.append(s.getFloat64(outs))
-    for k, v in st.items():
-        s.setFloat64([vr[k]], [1.5 * v])
-    for n in range(25, 40):
-        s.doStep(n * 1e-3, 1e-3)
-    s.terminate()
-    return rows
 report = {}
-for name in inputs:
-    st = start(name)
-    # fmpy.simulate_fmu three times (each call extracts to a new folder and deletes it afterwards)
-    runs = [fmpy.simulate_fmu(f"{d}/{name}.fmu", stop_time=0.02, step_size=1e-3, start_values=st) for _ in range(3)]
-    same = all(np.array_equal(r, runs[0]) for r in runs)
-    # reset against a fresh instance
-    a, vr, md = slave(name, "used")
-    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    a.instantiate()
-    first = trajectory(a, vr, st, outs)
-    a.reset()
-    again = trajectory(a, vr, st, outs)
-    b, _, _ = slave(name, "fresh")
-    b.instantiate()
-    fresh = trajectory(b, vr, st, outs)
-    for x in (a, b):
-        x.freeInstance()
-    report[name] = dict(simulate_same=same, reset_equals_fresh=again == fresh, first_equals_fresh=first == fresh,
-                        moved=first[-1] != [0.0] * len(outs))
 # instantiate/free cycles: peak RSS and sys.path
 unzip = fmpy.extract(f"{d}/Servovalve.fmu")
 s, vr, md = slave("Servovalve", "cycled", unzip)
@@ -266,20 +162,17 @@ except FMICallException as exc:
     report["failed_status"] = exc.status
 bad.freeInstance()
 print(json.dumps(report))
-sys.stdout.flush()
-os._exit(0) if False else sys.exit(3)
+sys.exit(3)
 """
 
 
-def test_host_patterns_on_every_fmu(fmu3_dir):
-    """In a fresh process: simulate_fmu again and again, reset against a fresh instance, 2,000
-    instantiate/free cycles, a failed instance freed, and the process exits with its own code."""
-    out = run_python(HOST_PATTERNS, str(fmu3_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START), "2000")
+def test_cycles_and_a_failed_instance_in_one_process(fmu3_dir):
+    """In a fresh process: 2,000 instantiate/free cycles (no growth of peak RSS or sys.path), a failed
+    instance freed, and the process exits with its own code.  (simulate_fmu again and again and reset
+    against a fresh instance run on both editions in host_patterns_test.py.)"""
+    out = run_python(HOST_PATTERNS, str(fmu3_dir), "2000")
     assert out.returncode == 3, out.stderr[-3000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
-    for name in FMU_NAMES:
-        assert report[name] == dict(simulate_same=True, reset_equals_fresh=True, first_equals_fresh=True,
-                                    moved=True), (name, report[name])
     assert report["cycles"]["path_growth"] == 0, report["cycles"]
     assert report["cycles"]["rss_kb"] < 1024, report["cycles"]
     assert report["failed_status"] == 3
@@ -310,8 +203,7 @@ def test_every_scenario_gives_the_same_result_on_both_editions(fmu_dir, fmu3_dir
 
 @pytest.mark.slow
 def test_ten_thousand_cycles(fmu3_dir):
-    out = run_python(HOST_PATTERNS, str(fmu3_dir), json.dumps(INPUTS), json.dumps(SIGNAL_SOURCE_START), "10000",
-                     timeout=1800)
+    out = run_python(HOST_PATTERNS, str(fmu3_dir), "10000", timeout=1800)
     assert out.returncode == 3, out.stderr[-3000:]
     cycles = json.loads(out.stdout.strip().splitlines()[-1])["cycles"]
     print("FMI 3.0 Servovalve, 10,000 instantiate/free cycles:", cycles)

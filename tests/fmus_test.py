@@ -1,7 +1,6 @@
 """Every FMU: validated, simulated with FMPy against the physics core, state save/restore, instances, bad input."""
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 import zipfile
@@ -11,7 +10,6 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from components.adapters import FMU_NAMES
@@ -21,6 +19,7 @@ from components.pressure_valve import ProportionalPressureValve, default_paramet
 from components.servovalve import Servovalve, default_parameters as sv_defaults
 
 from .fmu_inputs import INPUTS
+from .slaves import calls, enter_initialization, initialise, instantiate, open_slave
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
@@ -57,25 +56,8 @@ def test_fmu_carries_its_physics(fmu_dir, name):
     assert top == {package, f"{module}.py", "slavemodule.txt"}
 
 
-def _slave(fmu_dir, name, instance="a"):
-    path = str(fmu_dir / f"{name}.fmu")
-    md = read_model_description(path)
-    d = fmpy.extract(path)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=instance)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    return s, vr
-
-
-def _init(s, vr, params=None, inputs=None):
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    for k, v in (params or {}).items():
-        s.setReal([vr[k]], [v])
-    for k, v in (inputs or {}).items():
-        s.setReal([vr[k]], [v])
-    s.exitInitializationMode()
+_slave = open_slave
+_init = initialise
 
 
 def test_valve_fmu_equals_physics(fmu_dir):
@@ -121,31 +103,33 @@ def test_simulate_fmu_servovalve(fmu_dir):
     assert res["Q_L"][-1] == pytest.approx(sv.flow(res["x_v"][-1], 1e6)[0], rel=1e-12)
 
 
+@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 @pytest.mark.parametrize("name, inputs", [(n, i) for n, i in INPUTS.items() if i])
-def test_state_save_restore_is_bit_identical(fmu_dir, name, inputs):
-    s, vr = _slave(fmu_dir, name)
+def test_state_save_restore_is_bit_identical(fmu_dir, name, inputs, fmi):
+    s, vr = _slave(fmu_dir / "fmi3" if fmi == 3 else fmu_dir, name)
+    f = calls(s)
     _init(s, vr, inputs=inputs)
-    outs = [v for k, v in vr.items() if k not in inputs]
+    outs = [v for k, v in vr.items() if k not in inputs and not (fmi == 3 and v == 0)]   # FMI 3.0: vr 0 is time
     h = 1e-3
     for n in range(7):
         s.doStep(n * h, h)
-    state = s.getFMUstate()
-    blob = s.serializeFMUstate(state)
+    state = f.get_state()
+    blob = f.serialize(state)
     first = []
     for n in range(7, 20):
         s.doStep(n * h, h)
-        first.append(s.getReal(outs))
-    s.setFMUstate(state)
+        first.append(f.get(outs))
+    f.set_state(state)
     again = []
     for n in range(7, 20):
         s.doStep(n * h, h)
-        again.append(s.getReal(outs))
+        again.append(f.get(outs))
     assert again == first
-    restored = s.deSerializeFMUstate(blob)
-    s.setFMUstate(restored)
+    restored = f.deserialize(blob)
+    f.set_state(restored)
     s.doStep(7 * h, h)
-    assert s.getReal(outs) == first[0]
-    s.freeFMUstate(state)
+    assert f.get(outs) == first[0]
+    f.free_state(state)
     s.terminate()
     s.freeInstance()
 
@@ -188,24 +172,26 @@ def test_instances_coexist(fmu_dir):
     ("PIDController", "sample_time", 0.0, "sample_time = 0 s"),
     ("StateFeedbackController", "sample_time", -5e-3, "sample_time = -0.005 s"),
 ])
-def test_bad_parameters_give_fmi2error_with_message(fmu_dir, name, param, value, text):
-    s, vr = _slave(fmu_dir, name)
+@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
+def test_bad_parameters_give_an_error_with_message(fmu_dir, name, param, value, text, fmi):
+    folder = fmu_dir / "fmi3" if fmi == 3 else fmu_dir
+    s, vr = _slave(folder, name)
+    other, vr_other = _slave(folder, "Servovalve", "other")
+    _init(other, vr_other, inputs={"u": 1.0})
     messages = []
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append((status, msg.decode())))
-    cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
-    s.instantiate(callbacks=cb, loggingOn=True)
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.setReal([vr[param]], [value])
+    instantiate(s, messages)
+    enter_initialization(s)
+    calls(s).set([vr[param]], [value])
     with pytest.raises(FMICallException) as exc:
         s.exitInitializationMode()
-    assert exc.value.status == 3                       # fmi2Error, not fmi2Fatal
+    assert exc.value.status == 3                       # fmi2Error/fmi3Error, not fatal
     assert any(st == 3 and text in m for st, m in messages), messages
     with pytest.raises(FMICallException):              # the instance refuses to go on ...
         s.doStep(0.0, 1e-3)
     s.freeInstance()                                   # ... and frees without harming the process
+    other.doStep(0.0, 1e-3)                            # another instance goes on
+    other.terminate()
+    other.freeInstance()
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])

@@ -58,8 +58,16 @@ def assert_every_fmu(script: str, fmu_dir, **expected: bool) -> None:
         assert r == expected, (name, r)
 
 
-def test_simulate_fmu_again_and_again_in_one_process(fmu_dir):
-    assert_every_fmu(SIMULATE_LOOP, fmu_dir, same=True, moved=True, same_in_turn=True)
+EDITIONS = pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
+
+
+def edition(fmu_dir, fmi):
+    return fmu_dir / "fmi3" if fmi == 3 else fmu_dir
+
+
+@EDITIONS
+def test_simulate_fmu_again_and_again_in_one_process(fmu_dir, fmi):
+    assert_every_fmu(SIMULATE_LOOP, edition(fmu_dir, fmi), same=True, moved=True, same_in_turn=True)
 
 
 TWO_BUILDS = """
@@ -170,18 +178,24 @@ RESET = """
 import json, sys, fmpy
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 d, inputs, source = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3])
 def trajectory(s, vr, start, outs):
-    s.setupExperiment(startTime=0.0); s.enterInitializationMode()
+    fmi3 = isinstance(s, FMU3Slave)
+    get, set_ = (s.getFloat64, s.setFloat64) if fmi3 else (s.getReal, s.setReal)
+    if fmi3:
+        s.enterInitializationMode(startTime=0.0)
+    else:
+        s.setupExperiment(startTime=0.0); s.enterInitializationMode()
     for k, v in start.items():
-        s.setReal([vr[k]], [v])
+        set_([vr[k]], [v])
     s.exitInitializationMode()
-    rows = [s.getReal(outs)]
+    rows = [get(outs)]
     for n in range(25):
         s.doStep(n * 1e-3, 1e-3)
-        rows.append(s.getReal(outs))
+        rows.append(get(outs))
     for k, v in start.items():          # then drive it elsewhere: a reset must forget all of this
-        s.setReal([vr[k]], [1.5 * v])
+        set_([vr[k]], [1.5 * v])
     for n in range(25, 40):
         s.doStep(n * 1e-3, 1e-3)
     s.terminate()
@@ -195,8 +209,9 @@ for name, start in inputs.items():
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
     def slave(inst):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=inst)
+        cls = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave
+        s = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=inst)
         s.instantiate()
         return s
     a = slave("used")
@@ -210,8 +225,9 @@ print(json.dumps(report))
 """
 
 
-def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir):
-    assert_every_fmu(RESET, fmu_dir, reset_equals_fresh=True, first_equals_fresh=True, moved=True)
+@EDITIONS
+def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir, fmi):
+    assert_every_fmu(RESET, edition(fmu_dir, fmi), reset_equals_fresh=True, first_equals_fresh=True, moved=True)
 
 
 POOL_EVICTION = """
