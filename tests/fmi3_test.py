@@ -1,10 +1,10 @@
 """The FMI 3.0 editions (fmus/fmi3): the same declarations and results as FMI 2.0, the same error contract,
 the same host patterns (several instances, reset, thousands of instantiations, extraction folders deleted).
-State save/restore and bad parameters run on both editions in fmus_test.py."""
+State save/restore, bad parameters, non-finite inputs and restoring after an error run on both editions
+in fmus_test.py."""
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 import textwrap
@@ -13,7 +13,6 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from components.adapters import FMU_NAMES
@@ -83,43 +82,6 @@ def test_simulate_fmu_gives_the_fmi2_result(fmu_dir, fmu3_dir, name):
     for col in two.dtype.names:
         np.testing.assert_allclose(three[col], two[col], rtol=1e-12, atol=0, err_msg=col)
     assert any(np.any(two[c] != 0) for c in two.dtype.names[1:])       # the inputs reached the outputs
-
-
-@pytest.mark.parametrize("value", [math.nan, math.inf])
-def test_non_finite_input_gives_fmi3error(fmu3_dir, value):
-    s, vr = _slave(fmu3_dir, "Cylinder")
-    messages = []
-    _init(s, vr, messages=messages)
-    s.doStep(0.0, 1e-4)
-    s.setFloat64([vr["Q_A"]], [value])
-    with pytest.raises(FMICallException) as exc:
-        s.doStep(1e-4, 1e-4)
-    assert exc.value.status == 3
-    assert any("Q_A" in m and "m3/s" in m for _, m in messages), messages
-    s.freeInstance()
-
-
-def test_error_then_restore_a_saved_state(fmu3_dir):
-    s, vr = _slave(fmu3_dir, "Cylinder", "failing")
-    ok, _ = _slave(fmu3_dir, "Cylinder", "healthy")
-    inputs = INPUTS["Cylinder"]
-    _init(s, vr, inputs=inputs)
-    _init(ok, vr, inputs=inputs)
-    s.doStep(0.0, 1e-4)
-    ok.doStep(0.0, 1e-4)
-    state = s.getFMUState()
-    s.setFloat64([vr["Q_A"]], [math.nan])
-    for _ in range(2):
-        with pytest.raises(FMICallException):
-            s.doStep(1e-4, 1e-4)
-    s.setFMUState(state)
-    s.doStep(1e-4, 1e-4)
-    ok.doStep(1e-4, 1e-4)
-    outs = [vr[k] for k in ("p_A", "p_B", "y", "v")]
-    assert s.getFloat64(outs) == ok.getFloat64(outs)
-    for x in (s, ok):
-        x.terminate()
-        x.freeInstance()
 
 
 def run_python(code: str, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:

@@ -194,15 +194,18 @@ def test_bad_parameters_give_an_error_with_message(fmu_dir, name, param, value, 
     other.freeInstance()
 
 
+@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
-def test_non_finite_input_gives_error_not_nan(fmu_dir, value):
-    s, vr = _slave(fmu_dir, "Cylinder")
-    _init(s, vr)
+def test_non_finite_input_gives_error_not_nan(fmu_dir, value, fmi):
+    s, vr = _slave(fmu_dir / "fmi3" if fmi == 3 else fmu_dir, "Cylinder")
+    messages = []
+    _init(s, vr, messages=messages)
     s.doStep(0.0, 1e-4)
-    s.setReal([vr["Q_A"]], [value])
+    calls(s).set([vr["Q_A"]], [value])
     with pytest.raises(FMICallException) as exc:
         s.doStep(1e-4, 1e-4)
     assert exc.value.status == 3
+    assert any("Q_A" in m and "m3/s" in m for _, m in messages), messages
     s.freeInstance()
 
 
@@ -289,29 +292,31 @@ def test_host_process_exits_cleanly(fmu_dir):
     assert codes == [3] * 8
 
 
-def test_error_then_restore_a_saved_state(fmu_dir):
-    """After fmi2Error the instance refuses steps, but fmi2SetFMUstate brings it back (FMI 2.0 allows it)
-    to exactly where it was: the next step equals that of an instance that never failed."""
-    s, vr = _slave(fmu_dir, "Cylinder", "failing")
-    ok, _ = _slave(fmu_dir, "Cylinder", "healthy")
-    inputs = {"Q_A": 1e-5, "Q_B": -1e-5, "dQA_dpA": -1e-10, "dQB_dpB": -1e-10, "p_A_lin": 3.5e6,
-              "p_B_lin": 3.5e6, "k_load": 6.45e6}
+@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
+def test_error_then_restore_a_saved_state(fmu_dir, fmi):
+    """After the error the instance refuses steps, but restoring a saved state brings it back (FMI 2.0 and
+    3.0 allow it) to exactly where it was: the next step equals that of an instance that never failed."""
+    folder = fmu_dir / "fmi3" if fmi == 3 else fmu_dir
+    s, vr = _slave(folder, "Cylinder", "failing")
+    ok, _ = _slave(folder, "Cylinder", "healthy")
+    f, g = calls(s), calls(ok)
+    inputs = INPUTS["Cylinder"]
     _init(s, vr, inputs=inputs)
     _init(ok, vr, inputs=inputs)
     s.doStep(0.0, 1e-4)
     ok.doStep(0.0, 1e-4)
-    state = s.getFMUstate()
-    s.setReal([vr["Q_A"]], [float("nan")])
+    state = f.get_state()
+    f.set([vr["Q_A"]], [float("nan")])
     with pytest.raises(FMICallException):
         s.doStep(1e-4, 1e-4)
     with pytest.raises(FMICallException):
         s.doStep(1e-4, 1e-4)
-    s.setFMUstate(state)
+    f.set_state(state)
     s.doStep(1e-4, 1e-4)
     ok.doStep(1e-4, 1e-4)
     outs = [vr[k] for k in ("p_A", "p_B", "y", "v")]
-    expected = ok.getReal(outs)
-    assert s.getReal(outs) == expected
+    expected = g.get(outs)
+    assert f.get(outs) == expected
     assert expected[0] != inputs["p_A_lin"]              # the chamber pressure moved: the step did something
     for x in (s, ok):
         x.terminate()
