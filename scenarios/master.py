@@ -32,7 +32,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 
-from .instances import POOL, FMUFile, Instance, InstancePool  # noqa: F401 (POOL, InstancePool: the API)
+from .instances import POOL, FMUFile, Instance
 from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal, make_signal_rate
 
