@@ -166,28 +166,86 @@ def _complete_fmi3(root: ET.Element, table: dict[str, dict]) -> bytes:
 
 GUARD_SOURCE = ROOT / "components" / "native" / "fmi2_guard.c"
 GUARD3_SOURCE = ROOT / "components" / "native" / "fmi3_guard.c"
+GUARD_COMMON = ROOT / "components" / "native" / "guard_common.h"
 PYTHONFMU_LIB = "pythonfmu-export.so"
 PYTHONFMU3_LIB = "pythonfmu3-export.so"
 
 
-def compile_guard(workdir: Path, fmi: int = 2) -> Path | None:
-    """Compile the error guard layer (components/native/fmi<fmi>_guard.c); None if no C compiler."""
-    import fmpy
+#: what the guard's variable table calls each causality (guard_common.h: VK_*)
+GUARD_KINDS = {"parameter": 1, "input": 2, "output": 3, "independent": 4}
+GUARD_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror")
 
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None or not sys.platform.startswith("linux"):
-        return None
-    out = workdir / f"fmi{fmi}_guard.so"
-    include = Path(fmpy.__file__).parent / "c-code"
+
+class GuardBuildError(RuntimeError):
+    """The C guard layer could not be compiled (and ``--unguarded`` was not given)."""
+
+
+def find_compiler() -> str | None:
+    """The system C compiler, or None (then the FMUs can only be built with ``--unguarded``)."""
+    return (shutil.which("cc") or shutil.which("gcc")) if sys.platform.startswith("linux") else None
+
+
+def build_libpython() -> str:
+    """Path of the libpython this build runs with (tried first by a C host's FMU), or '' if static."""
+    import sysconfig
+
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or not libdir or not soname:
+        return ""
+    path = Path(libdir) / soname
+    return str(path) if path.exists() else ""
+
+
+def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tuple[str, str]:
+    """The per-FMU header of the guard (variable kinds by value reference, GUID, SONAME, build libpython)
+    and its SONAME: the hash of everything the compiled guard is made of, so that two copies of one FMU
+    build share one core in a process and two different builds never do."""
+    import hashlib
+
+    root = ET.fromstring(model_description)
+    kinds: dict[int, int] = {}
+    for var in root.iter("ScalarVariable" if fmi == 2 else "Float64"):
+        kinds[int(var.get("valueReference"))] = GUARD_KINDS.get(var.get("causality", "local"), 0)
+    others = [v for v in root.find("ModelVariables") if v.tag not in ("ScalarVariable", "Float64")] if fmi == 3 else []
+    others += [v for v in root.iter("ScalarVariable") if v.find("Real") is None] if fmi == 2 else []
+    if others:   # the guard answers typed calls of other types itself: every variable must be Real/Float64
+        raise GuardBuildError(f"the guard supports Real/Float64 variables only, not {others[0].get('name')}")
+    table = [kinds.get(vr, 0) for vr in range(max(kinds) + 1)] if kinds else [0]
+    guid = root.get("guid" if fmi == 2 else "instantiationToken", "")
+    body = (f'#define HS_VAR_KINDS {{{", ".join(map(str, table))}}}\n'
+            f'#define HS_GUID "{guid}"\n'
+            f'#define HS_BUILD_LIBPYTHON "{build_libpython()}"\n')
+    source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
+    digest = hashlib.sha256()
+    for part in (body.encode(), source.read_bytes(), GUARD_COMMON.read_bytes(), pythonfmu_lib,
+                 " ".join(GUARD_CFLAGS).encode()):
+        digest.update(part + b"\0")
+    soname = f"libhydroservo_fmi{fmi}_guard_{digest.hexdigest()[:16]}.so"
+    return f'#define HS_SONAME "{soname}"\n' + body, soname
+
+
+def compile_guard(workdir: Path, model_description: bytes, pythonfmu_lib: bytes, fmi: int = 2) -> Path:
+    """Compile the guard layer (components/native/fmi<fmi>_guard.c) for one FMU; GuardBuildError if the
+    compiler is missing or fails (warnings are errors)."""
     import subprocess
 
+    import fmpy
+
+    cc = find_compiler()
+    if cc is None:
+        raise GuardBuildError("no C compiler (cc or gcc) on a Linux machine")
+    header, soname = guard_header(model_description, pythonfmu_lib, fmi)
+    workdir.mkdir(parents=True, exist_ok=True)
+    header_file = workdir / f"{soname}.h"
+    header_file.write_text(header)
+    out = workdir / soname
+    include = Path(fmpy.__file__).parent / "c-code"
     source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
-    proc = subprocess.run([cc, "-shared", "-fPIC", "-O2", "-o", str(out), str(source), f"-I{include}", "-ldl",
-                           "-lpthread"], capture_output=True, text=True)
+    proc = subprocess.run([cc, *GUARD_CFLAGS, "-include", str(header_file), f"-Wl,-soname,{soname}", "-o", str(out),
+                           str(source), f"-I{include}", f"-I{source.parent}", "-ldl", "-lpthread"],
+                          capture_output=True, text=True)
     if proc.returncode != 0:
-        print(f"warning: could not compile the fmi{fmi}Error guard ({proc.stderr.strip()[:200]}); "
-              f"FMUs keep pythonfmu's plain binary", file=sys.stderr)
-        return None
+        raise GuardBuildError(f"compiling {source.name} failed: {proc.stderr.strip()[:2000]}")
     return out
 
 
@@ -336,11 +394,11 @@ def bundle_package(workdir: Path, guarded: bool, fmi: int = 2) -> tuple[str, Pat
     return name, folder
 
 
-def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, package: str = "") -> None:
+def rewrite_fmu(fmu: Path, table: dict[str, dict], guarded: bool = True, package: str = "") -> None:
     """Replace modelDescription.xml inside ``fmu`` by its completed version; insert the guard layer.
 
-    With ``guard``, ``binaries/linux64/<id>.so`` becomes the guard and pythonfmu's
-    library moves beside it as ``pythonfmu-export.so``.  The copy of pythonfmu that
+    With ``guarded``, ``binaries/linux64/<id>.so`` becomes the guard (compiled here for this FMU: its
+    variable table and GUID are built in) and pythonfmu's library moves beside it as ``pythonfmu-export.so``.  The copy of pythonfmu that
     pythonfmu's builder puts in ``resources/pythonfmu`` is dropped: the FMU uses its runtime
     inside its own package (``resources/<package>/_pythonfmu``), so no top-level module name is
     shared with the host.
@@ -349,6 +407,12 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, pa
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         fmi3 = b'fmiVersion="3.0"' in zin.read("modelDescription.xml")
         platform, lib = ("binaries/x86_64-linux/", PYTHONFMU3_LIB) if fmi3 else ("binaries/linux64/", PYTHONFMU_LIB)
+        description = complete_model_description(zin.read("modelDescription.xml"), table)
+        guard = None
+        if guarded:
+            binary = next(i.filename for i in zin.infolist()
+                          if i.filename.startswith(platform) and i.filename.endswith(".so"))
+            guard = compile_guard(Path(tempfile.mkdtemp(prefix="hydroservo_guard_")), description, zin.read(binary), 3 if fmi3 else 2)
         for item in zin.infolist():
             # pythonfmu's copies of its runtime (the FMU uses the one in its package), and pythonfmu3's C++
             # sources: without a buildDescription they build nothing, and they are not what binaries/ runs
@@ -356,7 +420,7 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, pa
                 continue
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
-                data = complete_model_description(data, table)
+                data = description
             if guard is not None and item.filename.startswith(platform) and item.filename.endswith(".so"):
                 zout.writestr(platform + lib, data)
                 zout.write(guard, item.filename)
@@ -366,9 +430,11 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guard: Path | None = None, pa
             for rel, data in (pythonfmu3_runtime() if fmi3 else pythonfmu_runtime()).items():
                 zout.writestr(f"resources/{package}/{rel}", data)
     tmp.replace(fmu)
+    if guard is not None:
+        shutil.rmtree(guard.parent, ignore_errors=True)
 
 
-def build_one(name: str, dest: Path, guard: Path | None = None, package: tuple[str, Path] | None = None,
+def build_one(name: str, dest: Path, guarded: bool = True, package: tuple[str, Path] | None = None,
               fmi: int = 2) -> Path:
     """Build ``dest/<name>.fmu`` (FMI ``fmi``: 2 or 3) from ``components/adapters/<name>.py``.
 
@@ -389,7 +455,7 @@ def build_one(name: str, dest: Path, guard: Path | None = None, package: tuple[s
         options = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="hydroservo_build_") as tmp:
-        package_name, package_dir = package or bundle_package(Path(tmp), guard is not None, fmi)
+        package_name, package_dir = package or bundle_package(Path(tmp), guarded, fmi)
         # beside the package: pythonfmu's builder imports the script from its folder
         entry = package_dir.parent / f"{package_name}_{name}.py"
         entry.write_text((BOOTSTRAP3 if fmi == 3 else BOOTSTRAP).format(name=name, package=package_name))
@@ -397,7 +463,7 @@ def build_one(name: str, dest: Path, guard: Path | None = None, package: tuple[s
         if str(entry.parent) in sys.path:   # pythonfmu's builder leaves the script folder in sys.path
             sys.path.remove(str(entry.parent))
     fmu = Path(fmu)
-    rewrite_fmu(fmu, table, guard, package_name)
+    rewrite_fmu(fmu, table, guarded, package_name)
     return fmu
 
 
@@ -424,19 +490,32 @@ def main(argv: list[str] | None = None) -> int:
                         f"FMI 3.0 into DEST/{FMI3_SUBDIR} (default: both)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.add_argument("--markdown", action="store_true", help="print the FMUs' variable tables (README) and exit")
+    parser.add_argument("--unguarded", action="store_true",
+                        help="build without the C guard layer (no C compiler): the FMUs then carry pythonfmu's plain "
+                             "binary, whose exceptions are fatal and can crash a host (see docs); without this option "
+                             "a missing compiler fails the build")
     args = parser.parse_args(argv)
     if args.markdown:
         print(variables_markdown())
         return 0
     for fmi in (args.fmi,) if args.fmi else (2, 3):
         dest = args.dest if fmi == 2 else args.dest / FMI3_SUBDIR
-        with tempfile.TemporaryDirectory(prefix=f"hydroservo_guard{fmi}_") as tmp:
-            guard = compile_guard(Path(tmp), fmi)
-            package = bundle_package(Path(tmp), guard is not None, fmi)
+        guarded = not args.unguarded
+        if guarded and find_compiler() is None:
+            print("error: no C compiler (cc or gcc) to build the guard layer; install one (Debian: apt-get install "
+                  "gcc) or pass --unguarded for FMUs without it (their errors are fatal and can crash a host)",
+                  file=sys.stderr)
+            return 2
+        with tempfile.TemporaryDirectory(prefix=f"hydroservo_package{fmi}_") as tmp:
+            package = bundle_package(Path(tmp), guarded, fmi)
             for name in args.names or FMU_NAMES:
-                fmu = build_one(name, dest, guard, package, fmi)
+                try:
+                    fmu = build_one(name, dest, guarded, package, fmi)
+                except GuardBuildError as exc:
+                    print(f"error: {name} (FMI {fmi}.0): {exc}", file=sys.stderr)
+                    return 2
                 if not args.quiet:
-                    print(f"built {fmu}" + ("" if guard else f" (without the fmi{fmi}Error guard)"))
+                    print(f"built {fmu}" + ("" if guarded else f" (without the fmi{fmi}Error guard)"))
     return 0
 
 

@@ -251,7 +251,8 @@ report = {}
 # a function pythonfmu3 does not implement: fmi3Error, and the instance goes on
 s, vr = slave("Servovalve", "a")
 s.enterInitializationMode(startTime=0.0); s.exitInitializationMode()
-report["float32"] = status(lambda: s.fmi3GetFloat32(s.component, (fmi3ValueReference * 0)(), 0, (fmi3Float32 * 0)(), 0))
+report["float32_empty"] = status(lambda: s.fmi3GetFloat32(s.component, (fmi3ValueReference * 0)(), 0, (fmi3Float32 * 0)(), 0))
+report["float32"] = status(lambda: s.fmi3GetFloat32(s.component, (fmi3ValueReference * 1)(1), 1, (fmi3Float32 * 1)(), 1))
 s.setFloat64([vr["u"]], [1.0]); s.doStep(0.0, 1e-3)
 report["after_float32_x_v"] = s.getFloat64([vr["x_v"]])[0]
 # a state freed twice
@@ -291,6 +292,7 @@ def test_guard_edges(fmu3_dir):
     out = run_python(GUARD_EDGES, str(fmu3_dir))
     assert out.returncode == 3, out.stderr[-3000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["float32_empty"] == 0   # an empty list is a legal call: nothing to get
     assert r["float32"] == 3 and r["after_float32_x_v"] > 0 and r["freed_twice"]
     assert r["categories_exit"] == 3
     assert r["nan_step"] == 3 and r["foreign_state"] == 3 and r["reset_after"] == 0, r

@@ -277,7 +277,7 @@ try:
 except FMICallException:
     pass
 for s in others:
-    s.terminate(); s.freeInstance()
+    s.freeInstance()   # in initialisation mode: fmi2Terminate is not allowed there, fmi2FreeInstance is
 v.freeInstance()
 sys.exit(3)
 """

@@ -195,7 +195,8 @@ def trajectory(s, vr, start, outs):
         s.doStep(n * 1e-3, 1e-3)
         rows.append(get(outs))
     for k, v in start.items():          # then drive it elsewhere: a reset must forget all of this
-        set_([vr[k]], [1.5 * v])
+        if k in inputs_of:              # (fixed parameters may not be set after initialisation)
+            set_([vr[k]], [1.5 * v])
     for n in range(25, 40):
         s.doStep(n * 1e-3, 1e-3)
     s.terminate()
@@ -207,6 +208,7 @@ for name, start in inputs.items():
     md = read_model_description(path)
     unzip = fmpy.extract(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs_of = {v.name for v in md.modelVariables if v.causality == "input"}
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
     def slave(inst):
         cls = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave

@@ -123,10 +123,12 @@ def _libpython() -> str | None:
     return None
 
 
+@pytest.mark.parametrize("how", ["HYDROSERVO_LIBPYTHON", "recorded at build"])
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
+def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi, how):
     """A C program (the stand-in for OpenModelica/Simulink) dlopens the Servovalve FMU and steps it;
-    host3.c is the same program for the FMI 3.0 edition."""
+    host3.c is the same program for the FMI 3.0 edition.  The FMU finds the Python it was built with
+    by itself; HYDROSERVO_LIBPYTHON overrides it."""
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler on this machine (cc/gcc)")
@@ -146,7 +148,9 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
         z.extractall(unz)
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    env = dict(os.environ, HYDROSERVO_LIBPYTHON=lib)
+    env = {k: v for k, v in os.environ.items() if k not in ("HYDROSERVO_LIBPYTHON", "LD_PRELOAD")}
+    if how == "HYDROSERVO_LIBPYTHON":
+        env["HYDROSERVO_LIBPYTHON"] = lib
     out = subprocess.run([str(exe), str(unz), md.coSimulation.modelIdentifier, md.guid, str(vr["u"]), "2.0", "100",
                           "0.001", str(vr["x_v"]), str(vr["Q_L"])], capture_output=True, text=True, env=env,
                          timeout=120)
@@ -155,6 +159,28 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
     ref = fmpy.simulate_fmu(str(fmu), stop_time=0.1, step_size=0.001, start_values={"u": 2.0})
     # FMPy steps with sizes t_{k+1} - t_k, which differ from 0.001 in the last bits
     assert x_v == pytest.approx(ref["x_v"][-1], rel=1e-12) and q == pytest.approx(ref["Q_L"][-1], rel=1e-12)
+
+
+def test_c_host_with_a_bad_libpython_override_gets_a_clear_error(fmu_dir, tmp_path):
+    """An override that cannot be loaded is an error naming it, not a silent fallback or a crash."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler on this machine (cc/gcc)")
+    import fmpy
+    from fmpy import read_model_description
+
+    include = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "host"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(Path(__file__).parent / "native" / "host.c"), f"-I{include}",
+                    "-ldl"], check=True)
+    fmu = fmu_dir / "Servovalve.fmu"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path / "sv")
+    md = read_model_description(str(fmu))
+    env = dict(os.environ, HYDROSERVO_LIBPYTHON=str(tmp_path / "no-such-libpython.so"))
+    out = subprocess.run([str(exe), str(tmp_path / "sv"), md.coSimulation.modelIdentifier, md.guid, "7", "2.0", "1",
+                          "0.001", "10", "11"], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode not in (0, -11, 139) and "no-such-libpython.so" in out.stdout + out.stderr
 
 
 @pytest.mark.parametrize("name, over", [CASES[0], CASES[3]])

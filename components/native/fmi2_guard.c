@@ -1,39 +1,38 @@
 /*
  * fmi2_guard.c -- a thin FMI 2.0 co-simulation layer in front of pythonfmu's library.
  *
- * pythonfmu 0.7 turns every Python exception into fmi2Fatal and then releases
- * Python objects it releases again on a later fmi2Terminate, which corrupts the
- * host process.  This layer, built by build_fmus.py as binaries/<platform>/<id>.so
- * with pythonfmu's library next to it as pythonfmu-export.so, forwards every call
- * and
- *   - reports a failed call as fmi2Error (the FMU's log message says why), which is
- *     what it is: this instance cannot continue, the process and other instances can.
- *     A call fails when pythonfmu returns fmi2Fatal (a Python exception) or when the
- *     FMU logged an fmi2Error message during it: the project's adapters report bad
- *     input that way, without an exception, so Python stays intact and the instance
- *     can still be reset, restored to a saved state, or freed;
- *   - after a failure answers every call with fmi2Error without forwarding it, and
- *     fmi2FreeInstance frees only this layer's record, so no host can trigger the
- *     double release (the failed Python instance is leaked: a few kB);
- *   - releases pythonfmu's process-wide Python state once, before pythonfmu's own
- *     exit-time code would release it twice (heap corruption at exit, seen as an
- *     occasional abort of the host after a run);
- *   - makes libpython's symbols global when the host has not loaded Python itself
- *     (a C program, a Modelica or Simulink tool), if it can find libpython;
- *   - keeps freed instances in a small pool and hands them out again, reset, to the next
- *     fmi2Instantiate with the same instance name, GUID, resource folder, type and
- *     visibility: each pythonfmu instantiation leaks about 2.5 kB of Python objects in
- *     pythonfmu 0.7's findClass (an MRO list, reprs and bytes objects it never releases,
- *     a sys.path entry), so a host that instantiates and frees in a loop grew without bound.
- *     fmi2Reset gives exactly the state of a fresh instance (pythonfmu re-creates the Python
- *     object), so the host cannot tell the difference.  The library pins itself in memory
- *     (RTLD_NODELETE) so that the pool survives a host that unloads it after every instance
- *     (FMPy does); pythonfmu's library, which this layer loads, never unloads anyway.
+ * pythonfmu 0.7 turns every Python exception into fmi2Fatal and then releases Python objects it releases
+ * again on a later call, which corrupts the host process; it checks no call sequence, no value reference
+ * and no NULL pointer.  This layer, built by build_fmus.py for each FMU as binaries/linux64/<id>.so with
+ * pythonfmu's library next to it as pythonfmu-export.so, forwards every call and
+ *   - answers each call by the FMI 2.0 co-simulation state machine (guard_common.h: one table of masks):
+ *     a call outside its states, a value reference that names no variable, a variable that may not be set
+ *     now, a NULL where the standard wants a pointer, a wrong GUID: fmi2Error with a logged reason, nothing
+ *     forwarded, the instance unchanged;
+ *   - reports a failed call as fmi2Error (pythonfmu returned fmi2Fatal/fmi2Error, or the FMU logged an
+ *     error during it: the adapters report bad input that way, without an exception, so Python stays
+ *     intact and the instance can still be read, reset, restored to a saved state or freed); after a
+ *     fatal error it forwards nothing and fmi2FreeInstance frees only this layer's record (the broken
+ *     Python instance is leaked: a few kB);
+ *   - passes the FMU's log messages to the host as text, never as a format ('%' doubled for hosts that
+ *     expand the FMI 2.0 logger's format);
+ *   - owns the FMU states it hands out (a registry: a state freed twice, stale, or of another FMU build is
+ *     refused; fmi2FreeFMUstate sets the host's pointer to NULL; fmi2GetFMUstate into an existing state
+ *     updates it in place) and serialises them with a header and hash (garbage bytes never reach Python);
+ *   - releases pythonfmu's process-wide Python state once, before pythonfmu's own exit-time code would
+ *     release it twice (heap corruption at exit, seen as an occasional abort of the host after a run);
+ *   - loads libpython when the host has not loaded Python itself (a C program, a Modelica or Simulink tool):
+ *     HYDROSERVO_LIBPYTHON, then the libpython the FMU was built with, then the usual names;
+ *   - keeps freed instances in a small pool and hands them out again, reset, to the next fmi2Instantiate
+ *     with the same instance name, GUID, resource folder, type and visibility (each pythonfmu
+ *     instantiation leaks about 2.5 kB in pythonfmu 0.7's findClass);
+ *   - runs once per process and build: the first copy loaded is the core and pins itself; a copy of the
+ *     same build loaded from another folder forwards to it and unmaps when the host unloads it, so
+ *     pythonfmu's library is mapped once, however often a host extracts the FMU anew.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <pthread.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -41,13 +40,13 @@
 #include "fmi2Functions.h"
 #include "guard_common.h"
 
-enum { OK = 0, FAILED = 1, BROKEN = 2 };
+#ifndef HS_GUID
+#define HS_GUID ""
+#endif
 
 typedef struct Guard {
+    GuardBase b;
     fmi2Component inner;
-    int failed;                      /* OK; FAILED: an error was reported, Python is intact; BROKEN: fmi2Fatal */
-    int error_logged;                /* the FMU logged an error during the current call */
-    int host_logging;                /* the host's loggingOn: pythonfmu always logs to us, we filter */
     const fmi2CallbackFunctions *cb; /* the host's callbacks */
     fmi2CallbackFunctions inner_cb;  /* what pythonfmu gets: our logger, the host's memory functions */
     char name[256];
@@ -58,12 +57,16 @@ typedef struct Guard {
     struct Guard *next;               /* in the pool */
 } Guard;
 
+/* the symbol a later copy of this build looks for to find the core (guard_common.h: core_route) */
+const int hydroservo_guard_anchor = 2;
+
 static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void *g_lib = NULL;
 static void (*p_finalize)(void) = NULL;
+static char g_load_error[1024] = "";
 
 /* pythonfmu releases its static PyState twice at process exit (its C++ static destructor, then its
    library destructor calling finalizePythonInterpreter on the destroyed object), which corrupts the
@@ -74,32 +77,51 @@ static void release_pythonfmu_state(void) {
     if (p_finalize) p_finalize();
 }
 
-#define FN(name) static name##TYPE *p_##name = NULL;
-FN(fmi2GetTypesPlatform) FN(fmi2GetVersion) FN(fmi2SetDebugLogging) FN(fmi2Instantiate) FN(fmi2FreeInstance)
-FN(fmi2SetupExperiment) FN(fmi2EnterInitializationMode) FN(fmi2ExitInitializationMode) FN(fmi2Terminate)
-FN(fmi2Reset) FN(fmi2GetReal) FN(fmi2GetInteger) FN(fmi2GetBoolean) FN(fmi2GetString) FN(fmi2SetReal)
-FN(fmi2SetInteger) FN(fmi2SetBoolean) FN(fmi2SetString) FN(fmi2GetFMUstate) FN(fmi2SetFMUstate)
-FN(fmi2FreeFMUstate) FN(fmi2SerializedFMUstateSize) FN(fmi2SerializeFMUstate) FN(fmi2DeSerializeFMUstate)
-FN(fmi2GetDirectionalDerivative) FN(fmi2SetRealInputDerivatives) FN(fmi2GetRealOutputDerivatives)
-FN(fmi2DoStep) FN(fmi2CancelStep) FN(fmi2GetStatus) FN(fmi2GetRealStatus) FN(fmi2GetIntegerStatus)
-FN(fmi2GetBooleanStatus) FN(fmi2GetStringStatus)
+#define EACH_FUNCTION(X)                                                                                      \
+    X(fmi2SetDebugLogging) X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment)                     \
+    X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) X(fmi2GetReal) \
+    X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) X(fmi2SetReal) X(fmi2SetInteger) X(fmi2SetBoolean)  \
+    X(fmi2SetString) X(fmi2GetFMUstate) X(fmi2SetFMUstate) X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize) \
+    X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) X(fmi2GetDirectionalDerivative)                      \
+    X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) X(fmi2DoStep) X(fmi2CancelStep)           \
+    X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus) X(fmi2GetBooleanStatus)                    \
+    X(fmi2GetStringStatus)
+/* p_: pythonfmu's functions (in the core); q_: the core's own exports (in a copy that forwards) */
+#define FN(name) static name##TYPE *p_##name = NULL; static name##TYPE *q_##name = NULL;
+EACH_FUNCTION(FN)
 #undef FN
+
+static void resolve_core(void *h) {
+#define RESOLVE(name) q_##name = (name##TYPE *)dlsym(h, #name);
+    EACH_FUNCTION(RESOLVE)
+#undef RESOLVE
+}
+
+static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
+static int g_self = 1;
+static void decide_route(void) { g_self = core_route((void *)&hydroservo_guard_anchor, resolve_core); }
+static int route_self(void) {
+    pthread_once(&g_route_once, decide_route);
+    return g_self;
+}
+#define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
 static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
 
 static void load_once(void) {
-    void *lib = open_beside_guard((void *)&load_once, "pythonfmu-export.so");
-    if (!lib) return;
+    char tried[768];
+    if (!ensure_python(tried, sizeof(tried))) {
+        snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
+                 "to the libpython of a Python that has numpy and scipy, or preload it", tried);
+        return;
+    }
+    void *lib = open_beside_guard((void *)&hydroservo_guard_anchor, "pythonfmu-export.so");
+    if (!lib) {
+        snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu-export.so beside the guard: %s", dlerror());
+        return;
+    }
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
-    LOAD(fmi2GetTypesPlatform) LOAD(fmi2GetVersion) LOAD(fmi2SetDebugLogging) LOAD(fmi2Instantiate)
-    LOAD(fmi2FreeInstance) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
-    LOAD(fmi2ExitInitializationMode) LOAD(fmi2Terminate) LOAD(fmi2Reset) LOAD(fmi2GetReal) LOAD(fmi2GetInteger)
-    LOAD(fmi2GetBoolean) LOAD(fmi2GetString) LOAD(fmi2SetReal) LOAD(fmi2SetInteger) LOAD(fmi2SetBoolean)
-    LOAD(fmi2SetString) LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate) LOAD(fmi2FreeFMUstate)
-    LOAD(fmi2SerializedFMUstateSize) LOAD(fmi2SerializeFMUstate) LOAD(fmi2DeSerializeFMUstate)
-    LOAD(fmi2GetDirectionalDerivative) LOAD(fmi2SetRealInputDerivatives) LOAD(fmi2GetRealOutputDerivatives)
-    LOAD(fmi2DoStep) LOAD(fmi2CancelStep) LOAD(fmi2GetStatus) LOAD(fmi2GetRealStatus) LOAD(fmi2GetIntegerStatus)
-    LOAD(fmi2GetBooleanStatus) LOAD(fmi2GetStringStatus)
+    EACH_FUNCTION(LOAD)
 #undef LOAD
     p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
     atexit(release_pythonfmu_state);
@@ -112,57 +134,44 @@ static int load(void) {
     return g_lib != NULL && p_fmi2Instantiate != NULL;
 }
 
-/* pythonfmu logs through this: remember errors, pass everything on to the host */
+/* the host's FMI 2.0 logger takes a printf format: hand text over with '%' doubled, as the format itself */
+static void to_host(Guard *g, fmi2String name, fmi2Status status, fmi2String category, const char *text) {
+    if (!g->cb || !g->cb->logger) return;
+    size_t n = strlen(text ? text : "");
+    char small[1024], *out = 2 * n + 1 <= sizeof(small) ? small : (char *)malloc(2 * n + 1);
+    if (!out) return;
+    size_t j = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (text[i] == '%') out[j++] = '%';
+        out[j++] = text[i];
+    }
+    out[j] = '\0';
+    g->cb->logger(g->cb->componentEnvironment, name, status, category ? category : "logStatusError", out);
+    if (out != small) free(out);
+}
+
+/* pythonfmu logs through this.  Its message is finished text (pythonfmu passes no arguments): it is never
+   used as a format here, whatever '%' the instance name or a value put into it. */
 static void trampoline(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                        fmi2String message, ...) {
     Guard *g = (Guard *)env;
-    char buf[4096];
-    va_list ap;
-    va_start(ap, message);
-    vsnprintf(buf, sizeof(buf), message ? message : "", ap);
-    va_end(ap);
-    if (status == fmi2Error || status == fmi2Fatal) g->error_logged = 1;
-    if (!g->host_logging && status == fmi2OK) return;   /* debug logging off: only warnings and errors */
-    /* hand the text over as the message itself (a host may not expand variadic arguments),
-       with '%' doubled for hosts that treat it as a printf format */
-    char out[8192];
-    size_t j = 0;
-    for (size_t i = 0; buf[i] && j + 2 < sizeof(out); i++) {
-        if (buf[i] == '%') out[j++] = '%';
-        out[j++] = buf[i];
-    }
-    out[j] = '\0';
-    if (g->cb && g->cb->logger) g->cb->logger(g->cb->componentEnvironment, name, status, category, out);
+    if (status == fmi2Error || status == fmi2Fatal) g->b.error_logged = 1;
+    if (!g->b.host_logging && status == fmi2OK) return;   /* debug logging off: only warnings and errors */
+    to_host(g, name, status, category, message);
 }
 
-static void say(Guard *g, fmi2Status status, const char *msg) {
-    if (g->cb && g->cb->logger) g->cb->logger(g->cb->componentEnvironment, g->name, status, "logStatusError", msg);
-}
-
-static fmi2Status map(Guard *g, fmi2Status s, const char *fn) {
-    if (s == fmi2Fatal || s == fmi2Error || g->error_logged) {
-        int was = g->failed;
-        g->failed = (s == fmi2Fatal || was == BROKEN) ? BROKEN : FAILED;
-        if (was == OK) {
-            char msg[320];
-            snprintf(msg, sizeof(msg), "%s failed; this instance is stopped (free it, reset it or restore a state)", fn);
-            say(g, fmi2Error, msg);
-        }
-        return fmi2Error;
-    }
-    return s;
+static void say_base(GuardBase *b, int status, const char *msg) {
+    Guard *g = (Guard *)b;
+    to_host(g, g->name, (fmi2Status)status, "logStatusError", msg);
 }
 
 #define G ((Guard *)c)
-/* after an error only fmi2FreeInstance, fmi2Reset and fmi2SetFMUstate are allowed (FMI 2.0, 2.1.3) */
-#define GUARD(fn)                                                                              \
+/* a call of an instance: NULL is refused; ``mask``: the states the call is allowed in */
+#define BEGIN(fn, mask)                                                                        \
     if (c == NULL) return fmi2Error;                                                           \
-    if (G->failed) { say(G, fmi2Error, fn ": instance is stopped after an error"); return fmi2Error; } \
-    G->error_logged = 0;
-#define GUARD_RECOVER(fn)                                                                      \
-    if (c == NULL) return fmi2Error;                                                           \
-    if (G->failed == BROKEN) { say(G, fmi2Error, fn ": instance is broken after a fatal error"); return fmi2Error; } \
-    G->error_logged = 0;
+    if (!allowed(&G->b, (mask), fn)) return fmi2Error;                                         \
+    G->b.error_logged = 0;
+#define FINISH(fn, call) ((fmi2Status)finish(&G->b, (int)(call), fn))
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -179,12 +188,31 @@ static void attach(Guard *g, const fmi2CallbackFunctions *functions, fmi2Boolean
     g->inner_cb = *functions;
     g->inner_cb.logger = trampoline;
     g->inner_cb.componentEnvironment = g;
-    g->host_logging = loggingOn;
-    g->failed = OK;
-    g->error_logged = 0;
+    g->b.host_logging = loggingOn;
+    g->b.state = ST_INSTANTIATED;
+    g->b.error_logged = 0;
+    g->b.say = say_base;
 }
 
 /* a pooled instance with the same identity, reset to the state of a fresh one; NULL if none */
+/* free the pooled instances whose extraction folder is gone (they could never be matched again) */
+static void sweep_pool(void) {
+    Guard *gone = NULL;
+    pthread_mutex_lock(&g_pool_lock);
+    for (Guard **link = &g_pool; *link;) {
+        Guard *c = *link;
+        if (folder_gone(c->resources)) { *link = c->next; g_pool_size--; c->next = gone; gone = c; }
+        else link = &c->next;
+    }
+    pthread_mutex_unlock(&g_pool_lock);
+    while (gone) {
+        Guard *next = gone->next;
+        p_fmi2FreeInstance(gone->inner);
+        destroy(gone);
+        gone = next;
+    }
+}
+
 static Guard *from_pool(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                         fmi2String fmuResourceLocation, fmi2Boolean visible) {
     pthread_mutex_lock(&g_pool_lock);
@@ -200,23 +228,39 @@ static Guard *from_pool(fmi2String instanceName, fmi2Type fmuType, fmi2String fm
         }
     }
     pthread_mutex_unlock(&g_pool_lock);
+    if (!g) sweep_pool();
     return g;
+}
+
+static void refuse_instantiate(const fmi2CallbackFunctions *f, fmi2String name, const char *why) {
+    if (f && f->logger) {
+        Guard tmp;
+        memset(&tmp, 0, sizeof(tmp));
+        tmp.cb = f;
+        to_host(&tmp, name ? name : "", fmi2Error, "logStatusError", why);
+    }
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    if (!load()) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                              "cannot load pythonfmu-export.so (is libpython available? see README)");
+    ROUTE(fmi2Instantiate, (instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible, loggingOn));
+    if (!functions) return NULL;
+    if (!name_ok(instanceName)) { refuse_instantiate(functions, instanceName, "fmi2Instantiate: the instance name is NULL or empty"); return NULL; }
+    if (fmuType != fmi2CoSimulation) { refuse_instantiate(functions, instanceName, "fmi2Instantiate: this FMU is co-simulation only"); return NULL; }
+    if (!fmuGUID || (*HS_GUID && strcmp(fmuGUID, HS_GUID) != 0)) {
+        refuse_instantiate(functions, instanceName, "fmi2Instantiate: the GUID is not this FMU's (modelDescription.xml)");
         return NULL;
     }
-    if (!functions) return NULL;
+    if (!fmuResourceLocation || !*fmuResourceLocation) {
+        refuse_instantiate(functions, instanceName, "fmi2Instantiate: fmuResourceLocation is NULL or empty (this FMU needs its resources)");
+        return NULL;
+    }
+    if (!load()) { refuse_instantiate(functions, instanceName, g_load_error); return NULL; }
     Guard *g = from_pool(instanceName, fmuType, fmuGUID, fmuResourceLocation, visible);
     if (g) {
         attach(g, functions, loggingOn);
-        if (p_fmi2Reset(g->inner) == fmi2OK && !g->error_logged) {
+        if (p_fmi2Reset(g->inner) == fmi2OK && !g->b.error_logged) {
             p_fmi2SetDebugLogging(g->inner, fmi2True, 0, NULL);
             g->next = NULL;
             return g;
@@ -226,7 +270,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     g = (Guard *)calloc(1, sizeof(Guard));
     if (!g) return NULL;
     attach(g, functions, loggingOn);
-    strncpy(g->name, instanceName ? instanceName : "", sizeof(g->name) - 1);
+    snprintf(g->name, sizeof(g->name), "%s", instanceName);
     g->guid = copy(fmuGUID);
     g->resources = copy(fmuResourceLocation);
     g->type = fmuType;
@@ -234,15 +278,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* pythonfmu drops every message when logging is off, errors included: keep it on, filter above */
     g->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->inner_cb, visible,
                                  fmi2True);
-    if (g->inner == NULL || !g->guid || !g->resources) { destroy(g); return NULL; }
+    if (g->inner == NULL || !g->guid || !g->resources) {
+        if (g->inner == NULL)
+            refuse_instantiate(functions, instanceName, "fmi2Instantiate: pythonfmu could not create the instance (see "
+                               "the message before); a C host may have loaded a libpython without numpy/scipy: set "
+                               "HYDROSERVO_LIBPYTHON");
+        destroy(g);
+        return NULL;
+    }
     return g;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
+    if (!route_self()) { q_fmi2FreeInstance(c); return; }
     if (c == NULL) return;
-    /* after a failure pythonfmu has already released the instance's Python objects and would
+    /* after a fatal error pythonfmu has already released the instance's Python objects and would
        release them again in its destructor: leave that instance alone (a small leak) */
-    if (G->failed == BROKEN) { destroy(G); return; }
+    if (G->b.state == ST_BROKEN) { destroy(G); return; }
     G->cb = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
     Guard *g = G, *evicted = NULL;
     int pooled;
@@ -258,112 +310,267 @@ void fmi2FreeInstance(fmi2Component c) {
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
-    GUARD("fmi2SetDebugLogging")
-    G->host_logging = on;
+    ROUTE(fmi2SetDebugLogging, (c, on, n, cat));
+    BEGIN("fmi2SetDebugLogging", MASK_DEBUG_LOGGING)
     (void)n; (void)cat;
     /* pythonfmu filters messages by the categories, and this layer sees an adapter's error only in the
        log: pythonfmu keeps logging everything, the host's switch filters here */
-    return map(G, p_fmi2SetDebugLogging(G->inner, fmi2True, 0, NULL), "fmi2SetDebugLogging");
+    G->b.host_logging = on;
+    return fmi2OK;
 }
+
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
                                fmi2Real t1) {
-    GUARD("fmi2SetupExperiment") return map(G, p_fmi2SetupExperiment(G->inner, td, tol, t0, sd, t1), "fmi2SetupExperiment");
+    ROUTE(fmi2SetupExperiment, (c, td, tol, t0, sd, t1));
+    BEGIN("fmi2SetupExperiment", MASK_SETUP_EXPERIMENT)
+    return FINISH("fmi2SetupExperiment", p_fmi2SetupExperiment(G->inner, td, tol, t0, sd, t1));
 }
+
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    GUARD("fmi2EnterInitializationMode")
-    return map(G, p_fmi2EnterInitializationMode(G->inner), "fmi2EnterInitializationMode");
-}
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    GUARD("fmi2ExitInitializationMode")
-    return map(G, p_fmi2ExitInitializationMode(G->inner), "fmi2ExitInitializationMode");
-}
-fmi2Status fmi2Terminate(fmi2Component c) {
-    GUARD("fmi2Terminate") return map(G, p_fmi2Terminate(G->inner), "fmi2Terminate");
-}
-fmi2Status fmi2Reset(fmi2Component c) {
-    GUARD_RECOVER("fmi2Reset")
-    int was = G->failed;
-    G->failed = OK;
-    fmi2Status s = map(G, p_fmi2Reset(G->inner), "fmi2Reset");
-    if (s != fmi2OK && s != fmi2Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
+    ROUTE(fmi2EnterInitializationMode, (c));
+    BEGIN("fmi2EnterInitializationMode", MASK_ENTER_INIT)
+    fmi2Status s = FINISH("fmi2EnterInitializationMode", p_fmi2EnterInitializationMode(G->inner));
+    if (s <= fmi2Warning) G->b.state = ST_INIT;
     return s;
 }
 
-#define GETSET(fn, T)                                                                          \
-    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {     \
-        GUARD(#fn) return map(G, p_##fn(G->inner, vr, nvr, value), #fn);                      \
-    }
-#define SETC(fn, T)                                                                            \
-    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
-        GUARD(#fn) return map(G, p_##fn(G->inner, vr, nvr, value), #fn);                      \
-    }
-GETSET(fmi2GetReal, fmi2Real)
-GETSET(fmi2GetInteger, fmi2Integer)
-GETSET(fmi2GetBoolean, fmi2Boolean)
-GETSET(fmi2GetString, fmi2String)
-SETC(fmi2SetReal, fmi2Real)
-SETC(fmi2SetInteger, fmi2Integer)
-SETC(fmi2SetBoolean, fmi2Boolean)
-SETC(fmi2SetString, fmi2String)
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    GUARD("fmi2GetFMUstate") return map(G, p_fmi2GetFMUstate(G->inner, s), "fmi2GetFMUstate");
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    ROUTE(fmi2ExitInitializationMode, (c));
+    BEGIN("fmi2ExitInitializationMode", MASK_EXIT_INIT)
+    fmi2Status s = FINISH("fmi2ExitInitializationMode", p_fmi2ExitInitializationMode(G->inner));
+    if (s <= fmi2Warning) G->b.state = ST_STEP;
+    return s;
 }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
-    GUARD_RECOVER("fmi2SetFMUstate")
-    int was = G->failed;
-    G->failed = OK;
-    fmi2Status r = map(G, p_fmi2SetFMUstate(G->inner, s), "fmi2SetFMUstate");
-    if (r != fmi2OK && r != fmi2Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ROUTE(fmi2Terminate, (c));
+    BEGIN("fmi2Terminate", MASK_TERMINATE)
+    fmi2Status s = FINISH("fmi2Terminate", p_fmi2Terminate(G->inner));
+    if (s <= fmi2Warning) G->b.state = ST_TERMINATED;
+    return s;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    ROUTE(fmi2Reset, (c));
+    BEGIN("fmi2Reset", MASK_RESET)
+    G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
+    return FINISH("fmi2Reset", p_fmi2Reset(G->inner));
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    ROUTE(fmi2GetReal, (c, vr, nvr, value));
+    BEGIN("fmi2GetReal", MASK_GET_VALUES_FMI2)
+    if (!check_real_vrs(&G->b, vr, nvr, 0, "fmi2GetReal")) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (value == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2GetReal: the value array is NULL"); return fmi2Error; }
+    return FINISH("fmi2GetReal", p_fmi2GetReal(G->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    ROUTE(fmi2SetReal, (c, vr, nvr, value));
+    BEGIN("fmi2SetReal", MASK_SET_VALUES)
+    if (!check_real_vrs(&G->b, vr, nvr, 1, "fmi2SetReal")) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    if (value == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2SetReal: the value array is NULL"); return fmi2Error; }
+    return FINISH("fmi2SetReal", p_fmi2SetReal(G->inner, vr, nvr, value));
+}
+
+#define TYPED_GET(fn, T, type)                                                                 \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {     \
+        ROUTE(fn, (c, vr, nvr, value));                                                        \
+        BEGIN(#fn, MASK_GET_VALUES_FMI2)                                                       \
+        (void)value;                                                                           \
+        return check_no_vrs(&G->b, vr, nvr, type, #fn) ? fmi2OK : fmi2Error;                   \
+    }
+#define TYPED_SET(fn, T, type)                                                                 \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const T value[]) { \
+        ROUTE(fn, (c, vr, nvr, value));                                                        \
+        BEGIN(#fn, MASK_SET_VALUES)                                                            \
+        (void)value;                                                                           \
+        return check_no_vrs(&G->b, vr, nvr, type, #fn) ? fmi2OK : fmi2Error;                   \
+    }
+TYPED_GET(fmi2GetInteger, fmi2Integer, "Integer")
+TYPED_GET(fmi2GetBoolean, fmi2Boolean, "Boolean")
+TYPED_GET(fmi2GetString, fmi2String, "String")
+TYPED_SET(fmi2SetInteger, fmi2Integer, "Integer")
+TYPED_SET(fmi2SetBoolean, fmi2Boolean, "Boolean")
+TYPED_SET(fmi2SetString, fmi2String, "String")
+
+/* ---- FMU states ------------------------------------------------------------------------------------- */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    ROUTE(fmi2GetFMUstate, (c, s));
+    BEGIN("fmi2GetFMUstate", MASK_GET_STATE)
+    if (s == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
+    HState *old = NULL;
+    if (*s != NULL) {   /* FMI 2.0: a state returned before, to be updated */
+        if (!state_known(*s)) { G->b.say(&G->b, HS_ERROR, "fmi2GetFMUstate: *FMUstate is not a state of this FMU"); return fmi2Error; }
+        old = (HState *)*s;
+    }
+    fmi2FMUstate inner = NULL;
+    fmi2Status r = FINISH("fmi2GetFMUstate", p_fmi2GetFMUstate(G->inner, &inner));
+    if (r > fmi2Warning) return r;
+    if (old) {
+        fmi2FMUstate prev = old->inner;
+        old->inner = inner;
+        old->mode = G->b.state;
+        p_fmi2FreeFMUstate(G->inner, &prev);
+        return r;
+    }
+    HState *h = state_new(inner, G->b.state);
+    if (!h) { p_fmi2FreeFMUstate(G->inner, &inner); G->b.say(&G->b, HS_ERROR, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
+    *s = h;
     return r;
 }
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    ROUTE(fmi2SetFMUstate, (c, s));
+    BEGIN("fmi2SetFMUstate", MASK_SET_STATE)
+    if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SetFMUstate: not a state of this FMU (or freed)"); return fmi2Error; }
+    HState *h = (HState *)s;
+    G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
+    return FINISH("fmi2SetFMUstate", p_fmi2SetFMUstate(G->inner, h->inner));
+}
+
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    GUARD("fmi2FreeFMUstate") return map(G, p_fmi2FreeFMUstate(G->inner, s), "fmi2FreeFMUstate");
+    ROUTE(fmi2FreeFMUstate, (c, s));
+    if (c == NULL) return fmi2Error;
+    if (s == NULL || *s == NULL) return fmi2OK;   /* nothing to free */
+    if (!state_known(*s)) { G->b.say(&G->b, HS_ERROR, "fmi2FreeFMUstate: not a state of this FMU (or freed already)"); return fmi2Error; }
+    HState *h = (HState *)*s;
+    if (G->b.state != ST_BROKEN) p_fmi2FreeFMUstate(G->inner, &h->inner);   /* broken: leak the Python object */
+    state_forget(h);
+    *s = NULL;   /* FMI 2.0: a second free is then harmless */
+    return fmi2OK;
 }
+
+/* pythonfmu's serialised bytes of ``h`` into a malloc'd buffer (NULL on failure) */
+static unsigned char *payload_of(Guard *g, HState *h, size_t *n, const char *fn) {
+    size_t size = 0;
+    if (finish(&g->b, p_fmi2SerializedFMUstateSize(g->inner, h->inner, &size), fn) > HS_WARNING) return NULL;
+    unsigned char *buf = (unsigned char *)malloc(size ? size : 1);
+    if (!buf) return NULL;
+    if (finish(&g->b, p_fmi2SerializeFMUstate(g->inner, h->inner, (fmi2Byte *)buf, size), fn) > HS_WARNING) { free(buf); return NULL; }
+    *n = size;
+    return buf;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
-    GUARD("fmi2SerializedFMUstateSize")
-    return map(G, p_fmi2SerializedFMUstateSize(G->inner, s, n), "fmi2SerializedFMUstateSize");
+    ROUTE(fmi2SerializedFMUstateSize, (c, s, n));
+    BEGIN("fmi2SerializedFMUstateSize", MASK_STATE_OBJECT)
+    if (n == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2SerializedFMUstateSize: size is NULL"); return fmi2Error; }
+    if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SerializedFMUstateSize: not a state of this FMU"); return fmi2Error; }
+    size_t size = 0;
+    fmi2Status r = FINISH("fmi2SerializedFMUstateSize", p_fmi2SerializedFMUstateSize(G->inner, ((HState *)s)->inner, &size));
+    if (r <= fmi2Warning) *n = size + STATE_HEADER;
+    return r;
 }
+
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) {
-    GUARD("fmi2SerializeFMUstate") return map(G, p_fmi2SerializeFMUstate(G->inner, s, b, n), "fmi2SerializeFMUstate");
+    ROUTE(fmi2SerializeFMUstate, (c, s, b, n));
+    BEGIN("fmi2SerializeFMUstate", MASK_STATE_OBJECT)
+    if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SerializeFMUstate: not a state of this FMU"); return fmi2Error; }
+    if (b == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2SerializeFMUstate: the byte array is NULL"); return fmi2Error; }
+    size_t size = 0;
+    unsigned char *payload = payload_of(G, (HState *)s, &size, "fmi2SerializeFMUstate");
+    if (!payload) return fmi2Error;
+    if (n < size + STATE_HEADER) {
+        free(payload);
+        G->b.say(&G->b, HS_ERROR, "fmi2SerializeFMUstate: the buffer is smaller than fmi2SerializedFMUstateSize (refused)");
+        return fmi2Error;
+    }
+    header_write((unsigned char *)b, ((HState *)s)->mode, payload, size);
+    memcpy(b + STATE_HEADER, payload, size);
+    free(payload);
+    return fmi2OK;
 }
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) {
-    GUARD("fmi2DeSerializeFMUstate")
-    return map(G, p_fmi2DeSerializeFMUstate(G->inner, b, n, s), "fmi2DeSerializeFMUstate");
+    ROUTE(fmi2DeSerializeFMUstate, (c, b, n, s));
+    BEGIN("fmi2DeSerializeFMUstate", MASK_STATE_OBJECT)
+    if (s == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2DeSerializeFMUstate: FMUstate is NULL"); return fmi2Error; }
+    if (*s != NULL && !state_known(*s)) { G->b.say(&G->b, HS_ERROR, "fmi2DeSerializeFMUstate: *FMUstate is not a state of this FMU"); return fmi2Error; }
+    int mode = 0;
+    size_t size = 0;
+    const unsigned char *payload = header_read((const unsigned char *)b, n, &mode, &size);
+    if (!payload) { G->b.say(&G->b, HS_ERROR, "fmi2DeSerializeFMUstate: the bytes are not a serialised state of this FMU (refused)"); return fmi2Error; }
+    fmi2FMUstate inner = NULL;
+    fmi2Status r = FINISH("fmi2DeSerializeFMUstate", p_fmi2DeSerializeFMUstate(G->inner, (const fmi2Byte *)payload, size, &inner));
+    if (r > fmi2Warning) return r;
+    if (*s != NULL) {
+        HState *h = (HState *)*s;
+        fmi2FMUstate prev = h->inner;
+        h->inner = inner;
+        h->mode = mode;
+        p_fmi2FreeFMUstate(G->inner, &prev);
+        return r;
+    }
+    HState *h = state_new(inner, mode);
+    if (!h) { p_fmi2FreeFMUstate(G->inner, &inner); return fmi2Error; }
+    *s = h;
+    return r;
 }
+
+/* ---- what this FMU does not support: refused, the instance unchanged ---------------------------------- */
+#define UNSUPPORTED(fn, why)                                                                   \
+    if (c == NULL) return fmi2Error;                                                           \
+    G->b.say(&G->b, HS_ERROR, fn " is not supported by this FMU (" why ")");                   \
+    return fmi2Error;
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz, const fmi2Real dz[], fmi2Real dv[]) {
-    GUARD("fmi2GetDirectionalDerivative")
-    return map(G, p_fmi2GetDirectionalDerivative(G->inner, u, nu, z, nz, dz, dv), "fmi2GetDirectionalDerivative");
+    ROUTE(fmi2GetDirectionalDerivative, (c, u, nu, z, nz, dz, dv));
+    UNSUPPORTED("fmi2GetDirectionalDerivative", "providesDirectionalDerivative is false")
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    GUARD("fmi2SetRealInputDerivatives")
-    return map(G, p_fmi2SetRealInputDerivatives(G->inner, vr, nvr, order, value), "fmi2SetRealInputDerivatives");
+    ROUTE(fmi2SetRealInputDerivatives, (c, vr, nvr, order, value));
+    UNSUPPORTED("fmi2SetRealInputDerivatives", "canInterpolateInputs is false")
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
-    GUARD("fmi2GetRealOutputDerivatives")
-    return map(G, p_fmi2GetRealOutputDerivatives(G->inner, vr, nvr, order, value), "fmi2GetRealOutputDerivatives");
-}
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
-    GUARD("fmi2DoStep") return map(G, p_fmi2DoStep(G->inner, t, h, noSetPrior), "fmi2DoStep");
+    ROUTE(fmi2GetRealOutputDerivatives, (c, vr, nvr, order, value));
+    UNSUPPORTED("fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder is 0")
 }
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    GUARD("fmi2CancelStep") return map(G, p_fmi2CancelStep(G->inner), "fmi2CancelStep");
+    ROUTE(fmi2CancelStep, (c));
+    UNSUPPORTED("fmi2CancelStep", "fmi2DoStep never returns fmi2Pending")
 }
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    ROUTE(fmi2DoStep, (c, t, h, noSetPrior));
+    BEGIN("fmi2DoStep", MASK_DO_STEP)
+    return FINISH("fmi2DoStep", p_fmi2DoStep(G->inner, t, h, noSetPrior));
+}
+
+/* status inquiries: fmi2LastSuccessfulTime and fmi2Terminated are answered (by pythonfmu); the others,
+   which concern asynchronous steps this FMU never makes, return fmi2Discard as FMI 2.0 says */
+#define STATUS_BEGIN(fn, v)                                                                    \
+    BEGIN(fn, MASK_STEP_STATUS)                                                                \
+    if ((v) == NULL) { G->b.say(&G->b, HS_ERROR, fn ": the value pointer is NULL"); return fmi2Error; }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
-    GUARD("fmi2GetStatus") return map(G, p_fmi2GetStatus(G->inner, k, v), "fmi2GetStatus");
+    ROUTE(fmi2GetStatus, (c, k, v));
+    STATUS_BEGIN("fmi2GetStatus", v)
+    return fmi2Discard;
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
-    GUARD("fmi2GetRealStatus") return map(G, p_fmi2GetRealStatus(G->inner, k, v), "fmi2GetRealStatus");
+    ROUTE(fmi2GetRealStatus, (c, k, v));
+    STATUS_BEGIN("fmi2GetRealStatus", v)
+    if (k != fmi2LastSuccessfulTime || G->b.state == ST_BROKEN) return fmi2Discard;
+    return p_fmi2GetRealStatus(G->inner, k, v) == fmi2OK ? fmi2OK : fmi2Discard;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
-    GUARD("fmi2GetIntegerStatus") return map(G, p_fmi2GetIntegerStatus(G->inner, k, v), "fmi2GetIntegerStatus");
+    ROUTE(fmi2GetIntegerStatus, (c, k, v));
+    STATUS_BEGIN("fmi2GetIntegerStatus", v)
+    return fmi2Discard;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
-    GUARD("fmi2GetBooleanStatus") return map(G, p_fmi2GetBooleanStatus(G->inner, k, v), "fmi2GetBooleanStatus");
+    ROUTE(fmi2GetBooleanStatus, (c, k, v));
+    STATUS_BEGIN("fmi2GetBooleanStatus", v)
+    if (k != fmi2Terminated || G->b.state == ST_BROKEN) return fmi2Discard;
+    return p_fmi2GetBooleanStatus(G->inner, k, v) == fmi2OK ? fmi2OK : fmi2Discard;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
-    GUARD("fmi2GetStringStatus") return map(G, p_fmi2GetStringStatus(G->inner, k, v), "fmi2GetStringStatus");
+    ROUTE(fmi2GetStringStatus, (c, k, v));
+    STATUS_BEGIN("fmi2GetStringStatus", v)
+    return fmi2Discard;
 }

@@ -1,26 +1,26 @@
 /*
  * fmi3_guard.c -- a thin FMI 3.0 co-simulation layer in front of pythonfmu3's library.
  *
- * pythonfmu3 0.3.4 behaves as pythonfmu 0.7 does (measured, see README "FMI 3.0 editions"):
- * a Python exception makes the call return fmi3Fatal after pythonfmu3 released the instance's Python
- * objects, which it uses again on the next call and releases again in fmi3FreeInstance: the host
- * process then crashes (a segmentation fault after a failed fmi3DoStep and fmi3FreeInstance).  It also
- * ignores what exit_initialization_mode and the setters return, so an error cannot be reported there
- * without an exception.  This layer, built by build_fmus.py as binaries/x86_64-linux/<id>.so with
- * pythonfmu3's library next to it as pythonfmu3-export.so, forwards every call and
- *   - reports a failed call as fmi3Error: pythonfmu3 returned fmi3Error or fmi3Fatal, or the FMU logged
- *     an fmi3Error message during the call (the project's adapters report bad input that way, without an
- *     exception, so Python stays intact and the instance can still be reset, restored or freed);
- *   - after a failure answers every call with fmi3Error without forwarding it, except fmi3Reset,
- *     fmi3SetFMUState, fmi3FreeFMUState and fmi3FreeInstance; after an fmi3Fatal from pythonfmu3 it
- *     frees only its own record (the broken Python instance is leaked, a few kB);
- *   - releases pythonfmu3's process-wide Python state once at exit, before its library's own destructors;
- *   - makes libpython's symbols global when the host has not loaded Python itself (a C program);
- *   - keeps freed instances in a small pool and hands them out again, reset, to the next instantiation
- *     with the same name, token, resource path and visibility (each pythonfmu3 instantiation otherwise
- *     leaves about 0.8 kB behind), so a host that instantiates and frees in a loop does not grow.
- * The functions without a special rule are one FORWARD line each (or REFUSE, for what pythonfmu3 does not
- * implement), for every function of the standard's fmi3FunctionTypes.h, in its order.
+ * pythonfmu3 0.3.4 behaves as pythonfmu 0.7 does (measured, see docs): a Python exception makes the call
+ * return fmi3Fatal after pythonfmu3 released the instance's Python objects, which it uses again on the next
+ * call and releases again in fmi3FreeInstance: the host process then crashes.  It ignores what
+ * exit_initialization_mode and the setters return, forwards Model Exchange calls it cannot answer (and
+ * crashes in them), and throws C++ exceptions through C for what it leaves unimplemented.  This layer,
+ * built by build_fmus.py for each FMU as binaries/x86_64-linux/<id>.so with pythonfmu3's library next to it
+ * as pythonfmu3-export.so, does for FMI 3.0 what fmi2_guard.c does for FMI 2.0, with the same table of
+ * allowed calls and the same checks (guard_common.h):
+ *   - a call outside its states, a bad value reference, a variable that may not be set now, nValues that
+ *     differ from nValueReferences (all variables are scalars), a NULL where a pointer is required, a wrong
+ *     instantiation token: fmi3Error with a logged reason, nothing forwarded, the instance unchanged;
+ *   - every function a co-simulation instance of this FMU does not support (Model Exchange, Scheduled
+ *     Execution, event mode, clocks, configuration mode, derivatives, dependencies, types other than
+ *     Float64) answers fmi3Error here, without reaching pythonfmu3, and leaves the instance usable;
+ *   - a failed call is fmi3Error and stops the instance until fmi3Reset, fmi3SetFMUState or free (getters
+ *     stay allowed, for diagnostics); after an fmi3Fatal from pythonfmu3 nothing is forwarded and free
+ *     releases only this layer's record;
+ *   - FMU states are the guard's (registry, in-place update, header and hash on serialised bytes);
+ *   - pythonfmu3's process-wide Python state is released once at exit; libpython is loaded for C hosts;
+ *     freed instances are pooled; one core per process and build (see fmi2_guard.c).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -32,13 +32,13 @@
 #include "fmi3Functions.h"
 #include "guard_common.h"
 
-enum { OK = 0, FAILED = 1, BROKEN = 2 };
+#ifndef HS_GUID
+#define HS_GUID ""
+#endif
 
 typedef struct Guard {
+    GuardBase b;
     fmi3Instance inner;
-    int failed;                          /* OK; FAILED: an error was reported, Python is intact; BROKEN: fmi3Fatal */
-    int error_logged;                    /* the FMU logged an error during the current call */
-    int host_logging;                    /* the host's loggingOn: pythonfmu3 always logs to us, we filter */
     fmi3InstanceEnvironment env;         /* the host's */
     fmi3LogMessageCallback logger;       /* the host's */
     char name[256];
@@ -47,94 +47,111 @@ typedef struct Guard {
     struct Guard *next;                  /* in the pool */
 } Guard;
 
+const int hydroservo_guard_anchor = 3;
+
 static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void *g_lib = NULL;
 static void (*p_finalize)(void) = NULL;
+static char g_load_error[1024] = "";
 static void release_pythonfmu_state(void) {
     if (p_finalize) p_finalize();
 }
 
-#define FN(name) static name##TYPE *p_##name = NULL;
-#define EACH_FUNCTION(X)                                                                                      \
+/* what is forwarded to pythonfmu3 (p_) */
+#define INNER_FUNCTIONS(X)                                                                                    \
     X(fmi3SetDebugLogging) X(fmi3InstantiateCoSimulation) X(fmi3FreeInstance) X(fmi3EnterInitializationMode) \
-    X(fmi3ExitInitializationMode) X(fmi3EnterEventMode) X(fmi3Terminate) X(fmi3Reset) X(fmi3GetFloat32)      \
-    X(fmi3GetFloat64) X(fmi3GetInt8) X(fmi3GetUInt8) X(fmi3GetInt16) X(fmi3GetUInt16) X(fmi3GetInt32)        \
-    X(fmi3GetUInt32) X(fmi3GetInt64) X(fmi3GetUInt64) X(fmi3GetBoolean) X(fmi3GetString) X(fmi3GetBinary)    \
-    X(fmi3GetClock) X(fmi3SetFloat32) X(fmi3SetFloat64) X(fmi3SetInt8) X(fmi3SetUInt8) X(fmi3SetInt16)       \
+    X(fmi3ExitInitializationMode) X(fmi3Terminate) X(fmi3Reset) X(fmi3GetFloat64) X(fmi3SetFloat64)          \
+    X(fmi3GetFMUState) X(fmi3SetFMUState) X(fmi3FreeFMUState) X(fmi3SerializedFMUStateSize)                  \
+    X(fmi3SerializeFMUState) X(fmi3DeserializeFMUState) X(fmi3DoStep)
+/* every exported function that a later copy forwards to the core (q_) */
+#define EACH_FUNCTION(X)                                                                                      \
+    INNER_FUNCTIONS(X) X(fmi3InstantiateModelExchange) X(fmi3InstantiateScheduledExecution)                  \
+    X(fmi3EnterEventMode) X(fmi3GetFloat32) X(fmi3GetInt8) X(fmi3GetUInt8) X(fmi3GetInt16) X(fmi3GetUInt16)  \
+    X(fmi3GetInt32) X(fmi3GetUInt32) X(fmi3GetInt64) X(fmi3GetUInt64) X(fmi3GetBoolean) X(fmi3GetString)     \
+    X(fmi3GetBinary) X(fmi3GetClock) X(fmi3SetFloat32) X(fmi3SetInt8) X(fmi3SetUInt8) X(fmi3SetInt16)        \
     X(fmi3SetUInt16) X(fmi3SetInt32) X(fmi3SetUInt32) X(fmi3SetInt64) X(fmi3SetUInt64) X(fmi3SetBoolean)     \
     X(fmi3SetString) X(fmi3SetBinary) X(fmi3SetClock) X(fmi3GetNumberOfVariableDependencies)                \
-    X(fmi3GetVariableDependencies) X(fmi3GetFMUState) X(fmi3SetFMUState) X(fmi3FreeFMUState)                \
-    X(fmi3SerializedFMUStateSize) X(fmi3SerializeFMUState) X(fmi3DeserializeFMUState)                        \
-    X(fmi3GetDirectionalDerivative) X(fmi3GetAdjointDerivative) X(fmi3EnterConfigurationMode)                \
-    X(fmi3ExitConfigurationMode) X(fmi3GetIntervalDecimal) X(fmi3GetIntervalFraction) X(fmi3GetShiftDecimal) \
-    X(fmi3GetShiftFraction) X(fmi3SetIntervalDecimal) X(fmi3SetIntervalFraction) X(fmi3SetShiftDecimal)      \
-    X(fmi3SetShiftFraction) X(fmi3EvaluateDiscreteStates) X(fmi3UpdateDiscreteStates)                        \
-    X(fmi3EnterContinuousTimeMode) X(fmi3CompletedIntegratorStep) X(fmi3SetTime) X(fmi3SetContinuousStates)  \
-    X(fmi3GetContinuousStateDerivatives) X(fmi3GetEventIndicators) X(fmi3GetContinuousStates)                \
-    X(fmi3GetNominalsOfContinuousStates) X(fmi3GetNumberOfEventIndicators) X(fmi3GetNumberOfContinuousStates) \
-    X(fmi3EnterStepMode) X(fmi3GetOutputDerivatives) X(fmi3DoStep) X(fmi3ActivateModelPartition)
-EACH_FUNCTION(FN)
-#undef FN
+    X(fmi3GetVariableDependencies) X(fmi3GetDirectionalDerivative) X(fmi3GetAdjointDerivative)               \
+    X(fmi3EnterConfigurationMode) X(fmi3ExitConfigurationMode) X(fmi3GetIntervalDecimal)                     \
+    X(fmi3GetIntervalFraction) X(fmi3GetShiftDecimal) X(fmi3GetShiftFraction) X(fmi3SetIntervalDecimal)      \
+    X(fmi3SetIntervalFraction) X(fmi3SetShiftDecimal) X(fmi3SetShiftFraction) X(fmi3EvaluateDiscreteStates)  \
+    X(fmi3UpdateDiscreteStates) X(fmi3EnterContinuousTimeMode) X(fmi3CompletedIntegratorStep) X(fmi3SetTime) \
+    X(fmi3SetContinuousStates) X(fmi3GetContinuousStateDerivatives) X(fmi3GetEventIndicators)               \
+    X(fmi3GetContinuousStates) X(fmi3GetNominalsOfContinuousStates) X(fmi3GetNumberOfEventIndicators)        \
+    X(fmi3GetNumberOfContinuousStates) X(fmi3EnterStepMode) X(fmi3GetOutputDerivatives)                      \
+    X(fmi3ActivateModelPartition)
+#define FN_P(name) static name##TYPE *p_##name = NULL;
+#define FN_Q(name) static name##TYPE *q_##name = NULL;
+INNER_FUNCTIONS(FN_P)
+EACH_FUNCTION(FN_Q)
+#undef FN_P
+#undef FN_Q
+
+static void resolve_core(void *h) {
+#define RESOLVE(name) q_##name = (name##TYPE *)dlsym(h, #name);
+    EACH_FUNCTION(RESOLVE)
+#undef RESOLVE
+}
+static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
+static int g_self = 1;
+static void decide_route(void) { g_self = core_route((void *)&hydroservo_guard_anchor, resolve_core); }
+static int route_self(void) {
+    pthread_once(&g_route_once, decide_route);
+    return g_self;
+}
+#define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
 static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
 
 static void load_once(void) {
-    void *lib = open_beside_guard((void *)&load_once, "pythonfmu3-export.so");
-    if (!lib) return;
+    char tried[768];
+    if (!ensure_python(tried, sizeof(tried))) {
+        snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
+                 "to the libpython of a Python that has numpy and scipy, or preload it", tried);
+        return;
+    }
+    void *lib = open_beside_guard((void *)&hydroservo_guard_anchor, "pythonfmu3-export.so");
+    if (!lib) {
+        snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu3-export.so beside the guard: %s", dlerror());
+        return;
+    }
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
-    EACH_FUNCTION(LOAD)
+    INNER_FUNCTIONS(LOAD)
 #undef LOAD
     p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
     atexit(release_pythonfmu_state);
     g_lib = lib;
 }
 
-/* once per process, also when a host instantiates from several threads at the same time */
 static int load(void) {
     pthread_once(&g_load_once, load_once);
     return g_lib != NULL && p_fmi3InstantiateCoSimulation != NULL;
 }
 
-/* pythonfmu3 logs through this: remember errors, pass the rest on to the host */
+/* pythonfmu3 logs through this: remember errors, pass the rest on to the host (FMI 3.0 messages are text) */
 static void trampoline(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
     Guard *g = (Guard *)env;
-    if (status == fmi3Error || status == fmi3Fatal) g->error_logged = 1;
-    if (!g->host_logging && status == fmi3OK) return;
-    if (g->logger) g->logger(g->env, status, category, message);
+    if (status == fmi3Error || status == fmi3Fatal) g->b.error_logged = 1;
+    if (!g->b.host_logging && status == fmi3OK) return;
+    if (g->logger) g->logger(g->env, status, category ? category : "logStatusError", message ? message : "");
 }
 
-static void say(Guard *g, fmi3Status status, const char *msg) {
-    if (g->logger) g->logger(g->env, status, "logStatusError", msg);
-}
-
-static fmi3Status map(Guard *g, fmi3Status s, const char *fn) {
-    if (s == fmi3Fatal || s == fmi3Error || g->error_logged) {
-        int was = g->failed;
-        g->failed = (s == fmi3Fatal || was == BROKEN) ? BROKEN : FAILED;
-        if (was == OK) {
-            char msg[320];
-            snprintf(msg, sizeof(msg), "%s failed; this instance is stopped (free it, reset it or restore a state)", fn);
-            say(g, fmi3Error, msg);
-        }
-        return fmi3Error;
-    }
-    return s;
+static void say_base(GuardBase *b, int status, const char *msg) {
+    Guard *g = (Guard *)b;
+    if (g->logger) g->logger(g->env, (fmi3Status)status, "logStatusError", msg);
 }
 
 #define G ((Guard *)instance)
-#define GUARD(fn)                                                                              \
+#define BEGIN(fn, mask)                                                                        \
     if (instance == NULL) return fmi3Error;                                                    \
-    if (G->failed) { say(G, fmi3Error, fn ": instance is stopped after an error"); return fmi3Error; } \
-    G->error_logged = 0;
-#define GUARD_RECOVER(fn)                                                                      \
-    if (instance == NULL) return fmi3Error;                                                    \
-    if (G->failed == BROKEN) { say(G, fmi3Error, fn ": instance is broken after a fatal error"); return fmi3Error; } \
-    G->error_logged = 0;
-#define FORWARD(name, params, args) \
-    fmi3Status name params { GUARD(#name) return map(G, p_##name args, #name); }
+    if (!allowed(&G->b, (mask), fn)) return fmi3Error;                                         \
+    G->b.error_logged = 0;
+#define FINISH(fn, call) ((fmi3Status)finish(&G->b, (int)(call), fn))
+#define NEED(p, fn, what)                                                                      \
+    if ((p) == NULL) { G->b.say(&G->b, HS_ERROR, fn ": " what " is NULL (refused)"); return fmi3Error; }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -147,9 +164,28 @@ static void destroy(Guard *g) {
 static void attach(Guard *g, fmi3InstanceEnvironment env, fmi3LogMessageCallback logger, fmi3Boolean loggingOn) {
     g->env = env;
     g->logger = logger;
-    g->host_logging = loggingOn;
-    g->failed = OK;
-    g->error_logged = 0;
+    g->b.host_logging = loggingOn;
+    g->b.state = ST_INSTANTIATED;
+    g->b.error_logged = 0;
+    g->b.say = say_base;
+}
+
+/* free the pooled instances whose extraction folder is gone (they could never be matched again) */
+static void sweep_pool(void) {
+    Guard *gone = NULL;
+    pthread_mutex_lock(&g_pool_lock);
+    for (Guard **link = &g_pool; *link;) {
+        Guard *c = *link;
+        if (folder_gone(c->resources)) { *link = c->next; g_pool_size--; c->next = gone; gone = c; }
+        else link = &c->next;
+    }
+    pthread_mutex_unlock(&g_pool_lock);
+    while (gone) {
+        Guard *next = gone->next;
+        p_fmi3FreeInstance(gone->inner);
+        destroy(gone);
+        gone = next;
+    }
 }
 
 static Guard *from_pool(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible) {
@@ -165,7 +201,13 @@ static Guard *from_pool(fmi3String name, fmi3String token, fmi3String resources,
         }
     }
     pthread_mutex_unlock(&g_pool_lock);
+    if (!g) sweep_pool();
     return g;
+}
+
+static fmi3Instance refuse_instantiate(fmi3InstanceEnvironment env, fmi3LogMessageCallback log, const char *why) {
+    if (log) log(env, fmi3Error, "logStatusError", why);
+    return NULL;
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -176,18 +218,30 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
+    ROUTE(fmi3InstantiateCoSimulation, (instanceName, instantiationToken, resourcePath, visible, loggingOn, eventModeUsed,
+                                        earlyReturnAllowed, requiredIntermediateVariables, nRequiredIntermediateVariables,
+                                        instanceEnvironment, logMessage, intermediateUpdate));
     (void)intermediateUpdate;
-    if (!load()) {
-        if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                       "cannot load pythonfmu3-export.so (is libpython available? see README)");
-        return NULL;
-    }
+    if (!name_ok(instanceName))
+        return refuse_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: the instance name is NULL or empty");
+    if (!instantiationToken || (*HS_GUID && strcmp(instantiationToken, HS_GUID) != 0))
+        return refuse_instantiate(instanceEnvironment, logMessage,
+                                  "fmi3InstantiateCoSimulation: the instantiation token is not this FMU's (modelDescription.xml)");
+    if (!resourcePath || !*resourcePath)
+        return refuse_instantiate(instanceEnvironment, logMessage,
+                                  "fmi3InstantiateCoSimulation: resourcePath is NULL or empty (this FMU needs its resources)");
+    if (eventModeUsed)
+        return refuse_instantiate(instanceEnvironment, logMessage,
+                                  "fmi3InstantiateCoSimulation: this FMU has no event mode (hasEventMode is false)");
+    if (nRequiredIntermediateVariables > 0)
+        return refuse_instantiate(instanceEnvironment, logMessage,
+                                  "fmi3InstantiateCoSimulation: this FMU provides no intermediate variables");
+    if (!load()) return refuse_instantiate(instanceEnvironment, logMessage, g_load_error);
     Guard *g = from_pool(instanceName, instantiationToken, resourcePath, visible);
     if (g) {
         attach(g, instanceEnvironment, logMessage, loggingOn);
-        if (p_fmi3Reset(g->inner) == fmi3OK && !g->error_logged) {
-            p_fmi3SetDebugLogging(g->inner, fmi3True, 0, NULL);   /* whatever the last host asked for */
+        if (p_fmi3Reset(g->inner) == fmi3OK && !g->b.error_logged) {
+            p_fmi3SetDebugLogging(g->inner, fmi3True, 0, NULL);
             g->next = NULL;
             return g;
         }
@@ -196,15 +250,21 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     g = (Guard *)calloc(1, sizeof(Guard));
     if (!g) return NULL;
     attach(g, instanceEnvironment, logMessage, loggingOn);
-    strncpy(g->name, instanceName ? instanceName : "", sizeof(g->name) - 1);
+    snprintf(g->name, sizeof(g->name), "%s", instanceName);
     g->token = copy(instantiationToken);
     g->resources = copy(resourcePath);
     g->visible = visible;
     /* logging stays on inside: pythonfmu3 would drop error messages too; this layer filters */
     g->inner = p_fmi3InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, fmi3True,
-                                             eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables,
-                                             nRequiredIntermediateVariables, g, trampoline, NULL);
-    if (g->inner == NULL || !g->token || !g->resources) { destroy(g); return NULL; }
+                                             fmi3False, fmi3False, NULL, 0, g, trampoline, NULL);
+    if (g->inner == NULL || !g->token || !g->resources) {
+        if (g->inner == NULL)
+            refuse_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: pythonfmu3 could not create "
+                               "the instance (see the message before); a C host may have loaded a libpython without "
+                               "numpy/scipy: set HYDROSERVO_LIBPYTHON");
+        destroy(g);
+        return NULL;
+    }
     return g;
 }
 
@@ -213,8 +273,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is co-simulation only");
-    return NULL;
+    return refuse_instantiate(instanceEnvironment, logMessage, "this FMU is co-simulation only");
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -226,13 +285,13 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is co-simulation only");
-    return NULL;
+    return refuse_instantiate(instanceEnvironment, logMessage, "this FMU is co-simulation only");
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
+    if (!route_self()) { q_fmi3FreeInstance(instance); return; }
     if (instance == NULL) return;
-    if (G->failed == BROKEN) { destroy(G); return; }   /* pythonfmu3 would release its objects twice */
+    if (G->b.state == ST_BROKEN) { destroy(G); return; }   /* pythonfmu3 would release its objects twice */
     G->logger = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
     Guard *g = G, *evicted = NULL;
     int pooled;
@@ -249,135 +308,305 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    GUARD("fmi3SetDebugLogging")
+    ROUTE(fmi3SetDebugLogging, (instance, loggingOn, nCategories, categories));
+    BEGIN("fmi3SetDebugLogging", MASK_DEBUG_LOGGING)
     (void)nCategories; (void)categories;
-    /* pythonfmu3 filters every message by the categories, errors included, and this layer sees an
-       adapter's error only in the log: pythonfmu3 keeps logging everything, the host's switch filters here */
-    G->host_logging = loggingOn;
-    return map(G, p_fmi3SetDebugLogging(G->inner, fmi3True, 0, NULL), "fmi3SetDebugLogging");
+    /* pythonfmu3 filters every message by the categories, errors included: it keeps logging everything */
+    G->b.host_logging = loggingOn;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    ROUTE(fmi3EnterInitializationMode, (instance, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
+    BEGIN("fmi3EnterInitializationMode", MASK_ENTER_INIT)
+    fmi3Status s = FINISH("fmi3EnterInitializationMode",
+                          p_fmi3EnterInitializationMode(G->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
+    if (s <= fmi3Warning) G->b.state = ST_INIT;
+    return s;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    ROUTE(fmi3ExitInitializationMode, (instance));
+    BEGIN("fmi3ExitInitializationMode", MASK_EXIT_INIT)
+    fmi3Status s = FINISH("fmi3ExitInitializationMode", p_fmi3ExitInitializationMode(G->inner));
+    if (s <= fmi3Warning) G->b.state = ST_STEP;
+    return s;
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    ROUTE(fmi3Terminate, (instance));
+    BEGIN("fmi3Terminate", MASK_TERMINATE)
+    fmi3Status s = FINISH("fmi3Terminate", p_fmi3Terminate(G->inner));
+    if (s <= fmi3Warning) G->b.state = ST_TERMINATED;
+    return s;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
-    GUARD_RECOVER("fmi3Reset")
-    int was = G->failed;
-    G->failed = OK;
-    fmi3Status s = map(G, p_fmi3Reset(G->inner), "fmi3Reset");
-    if (s != fmi3OK && s != fmi3Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
-    return s;
+    ROUTE(fmi3Reset, (instance));
+    BEGIN("fmi3Reset", MASK_RESET)
+    G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
+    return FINISH("fmi3Reset", p_fmi3Reset(G->inner));
+}
+
+static int scalar_counts(Guard *g, size_t nvr, size_t nValues, const char *fn) {
+    if (nvr == nValues) return 1;
+    sayf(&g->b, HS_ERROR, "%s: nValues differs from nValueReferences (every variable of this FMU is a scalar)%s", fn,
+         "; refused");
+    return 0;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                          fmi3Float64 values[], size_t nValues) {
+    ROUTE(fmi3GetFloat64, (instance, valueReferences, nValueReferences, values, nValues));
+    BEGIN("fmi3GetFloat64", MASK_GET_VALUES_FMI3)
+    if (!check_real_vrs(&G->b, valueReferences, nValueReferences, 0, "fmi3GetFloat64")) return fmi3Error;
+    if (!scalar_counts(G, nValueReferences, nValues, "fmi3GetFloat64")) return fmi3Error;
+    if (nValueReferences == 0) return fmi3OK;
+    NEED(values, "fmi3GetFloat64", "values")
+    return FINISH("fmi3GetFloat64", p_fmi3GetFloat64(G->inner, valueReferences, nValueReferences, values, nValues));
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                          const fmi3Float64 values[], size_t nValues) {
+    ROUTE(fmi3SetFloat64, (instance, valueReferences, nValueReferences, values, nValues));
+    BEGIN("fmi3SetFloat64", MASK_SET_VALUES)
+    if (!check_real_vrs(&G->b, valueReferences, nValueReferences, 1, "fmi3SetFloat64")) return fmi3Error;
+    if (!scalar_counts(G, nValueReferences, nValues, "fmi3SetFloat64")) return fmi3Error;
+    if (nValueReferences == 0) return fmi3OK;
+    NEED(values, "fmi3SetFloat64", "values")
+    return FINISH("fmi3SetFloat64", p_fmi3SetFloat64(G->inner, valueReferences, nValueReferences, values, nValues));
+}
+
+/* typed access of a type this FMU has no variable of: nothing to do for an empty list, else refused */
+#define TYPED_GET(name, T, type)                                                               \
+    fmi3Status name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, T values[], size_t nValues) { \
+        ROUTE(name, (instance, vr, nvr, values, nValues));                                     \
+        BEGIN(#name, MASK_GET_VALUES_FMI3)                                                     \
+        (void)values; (void)nValues;                                                           \
+        return check_no_vrs(&G->b, vr, nvr, type, #name) ? fmi3OK : fmi3Error;                 \
+    }
+#define TYPED_SET(name, T, type)                                                               \
+    fmi3Status name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const T values[], size_t nValues) { \
+        ROUTE(name, (instance, vr, nvr, values, nValues));                                     \
+        BEGIN(#name, MASK_SET_VALUES)                                                          \
+        (void)values; (void)nValues;                                                           \
+        return check_no_vrs(&G->b, vr, nvr, type, #name) ? fmi3OK : fmi3Error;                 \
+    }
+TYPED_GET(fmi3GetFloat32, fmi3Float32, "Float32")
+TYPED_GET(fmi3GetInt8, fmi3Int8, "Int8")
+TYPED_GET(fmi3GetUInt8, fmi3UInt8, "UInt8")
+TYPED_GET(fmi3GetInt16, fmi3Int16, "Int16")
+TYPED_GET(fmi3GetUInt16, fmi3UInt16, "UInt16")
+TYPED_GET(fmi3GetInt32, fmi3Int32, "Int32")
+TYPED_GET(fmi3GetUInt32, fmi3UInt32, "UInt32")
+TYPED_GET(fmi3GetInt64, fmi3Int64, "Int64")
+TYPED_GET(fmi3GetUInt64, fmi3UInt64, "UInt64")
+TYPED_GET(fmi3GetBoolean, fmi3Boolean, "Boolean")
+TYPED_GET(fmi3GetString, fmi3String, "String")
+TYPED_SET(fmi3SetFloat32, fmi3Float32, "Float32")
+TYPED_SET(fmi3SetInt8, fmi3Int8, "Int8")
+TYPED_SET(fmi3SetUInt8, fmi3UInt8, "UInt8")
+TYPED_SET(fmi3SetInt16, fmi3Int16, "Int16")
+TYPED_SET(fmi3SetUInt16, fmi3UInt16, "UInt16")
+TYPED_SET(fmi3SetInt32, fmi3Int32, "Int32")
+TYPED_SET(fmi3SetUInt32, fmi3UInt32, "UInt32")
+TYPED_SET(fmi3SetInt64, fmi3Int64, "Int64")
+TYPED_SET(fmi3SetUInt64, fmi3UInt64, "UInt64")
+TYPED_SET(fmi3SetBoolean, fmi3Boolean, "Boolean")
+TYPED_SET(fmi3SetString, fmi3String, "String")
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
+                         fmi3Binary values[], size_t nValues) {
+    ROUTE(fmi3GetBinary, (instance, vr, nvr, valueSizes, values, nValues));
+    BEGIN("fmi3GetBinary", MASK_GET_VALUES_FMI3)
+    (void)valueSizes; (void)values; (void)nValues;
+    return check_no_vrs(&G->b, vr, nvr, "Binary", "fmi3GetBinary") ? fmi3OK : fmi3Error;
+}
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const size_t valueSizes[],
+                         const fmi3Binary values[], size_t nValues) {
+    ROUTE(fmi3SetBinary, (instance, vr, nvr, valueSizes, values, nValues));
+    BEGIN("fmi3SetBinary", MASK_SET_VALUES)
+    (void)valueSizes; (void)values; (void)nValues;
+    return check_no_vrs(&G->b, vr, nvr, "Binary", "fmi3SetBinary") ? fmi3OK : fmi3Error;
+}
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]) {
+    ROUTE(fmi3GetClock, (instance, vr, nvr, values));
+    BEGIN("fmi3GetClock", ST_ALIVE)
+    (void)values;
+    return check_no_vrs(&G->b, vr, nvr, "Clock", "fmi3GetClock") ? fmi3OK : fmi3Error;
+}
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]) {
+    ROUTE(fmi3SetClock, (instance, vr, nvr, values));
+    BEGIN("fmi3SetClock", ST_ALIVE)
+    (void)values;
+    return check_no_vrs(&G->b, vr, nvr, "Clock", "fmi3SetClock") ? fmi3OK : fmi3Error;
+}
+
+/* ---- FMU states ------------------------------------------------------------------------------------- */
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    ROUTE(fmi3GetFMUState, (instance, FMUState));
+    BEGIN("fmi3GetFMUState", MASK_GET_STATE)
+    NEED(FMUState, "fmi3GetFMUState", "FMUState")
+    HState *old = NULL;
+    if (*FMUState != NULL) {   /* FMI 3.0: a state returned before, to be overwritten */
+        if (!state_known(*FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3GetFMUState: *FMUState is not a state of this FMU"); return fmi3Error; }
+        old = (HState *)*FMUState;
+    }
+    fmi3FMUState inner = NULL;
+    fmi3Status r = FINISH("fmi3GetFMUState", p_fmi3GetFMUState(G->inner, &inner));
+    if (r > fmi3Warning) return r;
+    if (old) {
+        fmi3FMUState prev = old->inner;
+        old->inner = inner;
+        old->mode = G->b.state;
+        p_fmi3FreeFMUState(G->inner, &prev);
+        return r;
+    }
+    HState *h = state_new(inner, G->b.state);
+    if (!h) { p_fmi3FreeFMUState(G->inner, &inner); return fmi3Error; }
+    *FMUState = h;
+    return r;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    GUARD_RECOVER("fmi3SetFMUState")
-    int was = G->failed;
-    G->failed = OK;
-    fmi3Status s = map(G, p_fmi3SetFMUState(G->inner, FMUState), "fmi3SetFMUState");
-    if (s != fmi3OK && s != fmi3Warning && was && G->failed != BROKEN) G->failed = was;   /* fatal sticks */
-    return s;
+    ROUTE(fmi3SetFMUState, (instance, FMUState));
+    BEGIN("fmi3SetFMUState", MASK_SET_STATE)
+    if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SetFMUState: not a state of this FMU (or freed)"); return fmi3Error; }
+    HState *h = (HState *)FMUState;
+    G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
+    return FINISH("fmi3SetFMUState", p_fmi3SetFMUState(G->inner, h->inner));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    GUARD_RECOVER("fmi3FreeFMUState")
+    ROUTE(fmi3FreeFMUState, (instance, FMUState));
+    if (instance == NULL) return fmi3Error;
     if (FMUState == NULL || *FMUState == NULL) return fmi3OK;   /* nothing to free (FMI 3.0: a no-op) */
-    fmi3Status s = p_fmi3FreeFMUState(G->inner, FMUState) == fmi3OK ? fmi3OK : fmi3Error;
-    *FMUState = NULL;                                          /* a second free is then harmless */
-    return s;
+    if (!state_known(*FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3FreeFMUState: not a state of this FMU (or freed already)"); return fmi3Error; }
+    HState *h = (HState *)*FMUState;
+    if (G->b.state != ST_BROKEN) p_fmi3FreeFMUState(G->inner, &h->inner);
+    state_forget(h);
+    *FMUState = NULL;
+    return fmi3OK;
 }
 
-/* FMI 3.0 lets the host pass a state to be overwritten; pythonfmu3 would make a new one and lose the old */
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    GUARD("fmi3GetFMUState")
-    if (FMUState == NULL) { say(G, fmi3Error, "fmi3GetFMUState: FMUState is NULL"); return fmi3Error; }
-    if (*FMUState != NULL) { p_fmi3FreeFMUState(G->inner, FMUState); *FMUState = NULL; }
-    return map(G, p_fmi3GetFMUState(G->inner, FMUState), "fmi3GetFMUState");
+static unsigned char *payload_of(Guard *g, HState *h, size_t *n, const char *fn) {
+    size_t size = 0;
+    if (finish(&g->b, p_fmi3SerializedFMUStateSize(g->inner, h->inner, &size), fn) > HS_WARNING) return NULL;
+    unsigned char *buf = (unsigned char *)malloc(size ? size : 1);
+    if (!buf) return NULL;
+    if (finish(&g->b, p_fmi3SerializeFMUState(g->inner, h->inner, buf, size), fn) > HS_WARNING) { free(buf); return NULL; }
+    *n = size;
+    return buf;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
+    ROUTE(fmi3SerializedFMUStateSize, (instance, FMUState, size));
+    BEGIN("fmi3SerializedFMUStateSize", MASK_STATE_OBJECT)
+    NEED(size, "fmi3SerializedFMUStateSize", "size")
+    if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SerializedFMUStateSize: not a state of this FMU"); return fmi3Error; }
+    size_t n = 0;
+    fmi3Status r = FINISH("fmi3SerializedFMUStateSize", p_fmi3SerializedFMUStateSize(G->inner, ((HState *)FMUState)->inner, &n));
+    if (r <= fmi3Warning) *size = n + STATE_HEADER;
+    return r;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
+    ROUTE(fmi3SerializeFMUState, (instance, FMUState, serializedState, size));
+    BEGIN("fmi3SerializeFMUState", MASK_STATE_OBJECT)
+    if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SerializeFMUState: not a state of this FMU"); return fmi3Error; }
+    NEED(serializedState, "fmi3SerializeFMUState", "serializedState")
+    size_t n = 0;
+    unsigned char *payload = payload_of(G, (HState *)FMUState, &n, "fmi3SerializeFMUState");
+    if (!payload) return fmi3Error;
+    if (size < n + STATE_HEADER) {
+        free(payload);
+        G->b.say(&G->b, HS_ERROR, "fmi3SerializeFMUState: the buffer is smaller than fmi3SerializedFMUStateSize (refused)");
+        return fmi3Error;
+    }
+    header_write(serializedState, ((HState *)FMUState)->mode, payload, n);
+    memcpy(serializedState + STATE_HEADER, payload, n);
+    free(payload);
+    return fmi3OK;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    GUARD("fmi3DeserializeFMUState")
-    if (FMUState == NULL) { say(G, fmi3Error, "fmi3DeserializeFMUState: FMUState is NULL"); return fmi3Error; }
-    if (*FMUState != NULL) { p_fmi3FreeFMUState(G->inner, FMUState); *FMUState = NULL; }
-    return map(G, p_fmi3DeserializeFMUState(G->inner, serializedState, size, FMUState), "fmi3DeserializeFMUState");
+    ROUTE(fmi3DeserializeFMUState, (instance, serializedState, size, FMUState));
+    BEGIN("fmi3DeserializeFMUState", MASK_STATE_OBJECT)
+    NEED(FMUState, "fmi3DeserializeFMUState", "FMUState")
+    if (*FMUState != NULL && !state_known(*FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3DeserializeFMUState: *FMUState is not a state of this FMU"); return fmi3Error; }
+    int mode = 0;
+    size_t n = 0;
+    const unsigned char *payload = header_read(serializedState, size, &mode, &n);
+    if (!payload) { G->b.say(&G->b, HS_ERROR, "fmi3DeserializeFMUState: the bytes are not a serialised state of this FMU (refused)"); return fmi3Error; }
+    fmi3FMUState inner = NULL;
+    fmi3Status r = FINISH("fmi3DeserializeFMUState", p_fmi3DeserializeFMUState(G->inner, payload, n, &inner));
+    if (r > fmi3Warning) return r;
+    if (*FMUState != NULL) {
+        HState *h = (HState *)*FMUState;
+        fmi3FMUState prev = h->inner;
+        h->inner = inner;
+        h->mode = mode;
+        p_fmi3FreeFMUState(G->inner, &prev);
+        return r;
+    }
+    HState *h = state_new(inner, mode);
+    if (!h) { p_fmi3FreeFMUState(G->inner, &inner); return fmi3Error; }
+    *FMUState = h;
+    return r;
 }
 
-/* pythonfmu3 copies ``size`` bytes whatever the state's own length: ask for that length first */
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
-                                 size_t size) {
-    GUARD("fmi3SerializeFMUState")
-    size_t needed = 0;
-    fmi3Status s = map(G, p_fmi3SerializedFMUStateSize(G->inner, FMUState, &needed), "fmi3SerializedFMUStateSize");
-    if (s > fmi3Warning) return s;
-    if (size < needed) { say(G, fmi3Error, "fmi3SerializeFMUState: buffer smaller than fmi3SerializedFMUStateSize"); return fmi3Error; }
-    return map(G, p_fmi3SerializeFMUState(G->inner, FMUState, serializedState, needed), "fmi3SerializeFMUState");
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
+    ROUTE(fmi3DoStep, (instance, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint,
+                       eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime));
+    BEGIN("fmi3DoStep", MASK_DO_STEP)
+    NEED(eventHandlingNeeded, "fmi3DoStep", "eventHandlingNeeded")
+    NEED(terminateSimulation, "fmi3DoStep", "terminateSimulation")
+    NEED(earlyReturn, "fmi3DoStep", "earlyReturn")
+    NEED(lastSuccessfulTime, "fmi3DoStep", "lastSuccessfulTime")
+    return FINISH("fmi3DoStep", p_fmi3DoStep(G->inner, currentCommunicationPoint, communicationStepSize,
+                                            noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
+                                            earlyReturn, lastSuccessfulTime));
 }
 
-/* what pythonfmu3 0.3.4 leaves unimplemented throws a C++ exception through its C interface, which aborts
-   the host: answered here with fmi3Error (the instance stays usable) */
-#define REFUSE(name, params)                                                                   \
+/* ---- what a co-simulation instance of this FMU does not support: fmi3Error, the instance unchanged ----- */
+#define UNSUPPORTED(name, params, args, why)                                                   \
     fmi3Status name params {                                                                   \
-        if (instance != NULL) say(G, fmi3Error, #name " is not supported by this FMU");        \
+        ROUTE(name, args);                                                                     \
+        if (instance != NULL) G->b.say(&G->b, HS_ERROR, #name " is not supported by this FMU (" why "); refused"); \
         return fmi3Error;                                                                      \
     }
-
-FORWARD(fmi3EnterInitializationMode, (fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime), (G->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))
-FORWARD(fmi3ExitInitializationMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3EnterEventMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3Terminate, (fmi3Instance instance), (G->inner))
-REFUSE(fmi3GetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float32 values[], size_t nValues))
-FORWARD(fmi3GetFloat64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3GetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int8 values[], size_t nValues))
-REFUSE(fmi3GetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt8 values[], size_t nValues))
-REFUSE(fmi3GetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int16 values[], size_t nValues))
-REFUSE(fmi3GetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt16 values[], size_t nValues))
-FORWARD(fmi3GetInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3GetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt32 values[], size_t nValues))
-FORWARD(fmi3GetInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Int64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetUInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetBoolean, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Boolean values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3GetString, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3String values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3GetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, size_t valueSizes[], fmi3Binary values[], size_t nValues))
-REFUSE(fmi3GetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Clock values[]))
-REFUSE(fmi3SetFloat32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float32 values[], size_t nValues))
-FORWARD(fmi3SetFloat64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3SetInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int8 values[], size_t nValues))
-REFUSE(fmi3SetUInt8, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt8 values[], size_t nValues))
-REFUSE(fmi3SetInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int16 values[], size_t nValues))
-REFUSE(fmi3SetUInt16, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt16 values[], size_t nValues))
-FORWARD(fmi3SetInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3SetUInt32, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt32 values[], size_t nValues))
-FORWARD(fmi3SetInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetUInt64, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetBoolean, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Boolean values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-FORWARD(fmi3SetString, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3String values[], size_t nValues), (G->inner, valueReferences, nValueReferences, values, nValues))
-REFUSE(fmi3SetBinary, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const size_t valueSizes[], const fmi3Binary values[], size_t nValues))
-REFUSE(fmi3SetClock, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Clock values[]))
-REFUSE(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference, size_t* nDependencies))
-REFUSE(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies))
-FORWARD(fmi3SerializedFMUStateSize, (fmi3Instance instance, fmi3FMUState FMUState, size_t* size), (G->inner, FMUState, size))
-FORWARD(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), (G->inner, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity))
-REFUSE(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity))
-FORWARD(fmi3EnterConfigurationMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3ExitConfigurationMode, (fmi3Instance instance), (G->inner))
-REFUSE(fmi3GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]))
-REFUSE(fmi3GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]))
-REFUSE(fmi3GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 shifts[]))
-REFUSE(fmi3GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]))
-REFUSE(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 intervals[]))
-REFUSE(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]))
-REFUSE(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 shifts[]))
-REFUSE(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]))
-REFUSE(fmi3EvaluateDiscreteStates, (fmi3Instance instance))
-FORWARD(fmi3UpdateDiscreteStates, (fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate, fmi3Boolean* terminateSimulation, fmi3Boolean* nominalsOfContinuousStatesChanged, fmi3Boolean* valuesOfContinuousStatesChanged, fmi3Boolean* nextEventTimeDefined, fmi3Float64* nextEventTime), (G->inner, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime))
-FORWARD(fmi3EnterContinuousTimeMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3CompletedIntegratorStep, (fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* enterEventMode, fmi3Boolean* terminateSimulation), (G->inner, noSetFMUStatePriorToCurrentPoint, enterEventMode, terminateSimulation))
-FORWARD(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time), (G->inner, time))
-FORWARD(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates), (G->inner, continuousStates, nContinuousStates))
-FORWARD(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates), (G->inner, derivatives, nContinuousStates))
-FORWARD(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators), (G->inner, eventIndicators, nEventIndicators))
-FORWARD(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates), (G->inner, continuousStates, nContinuousStates))
-FORWARD(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates), (G->inner, nominals, nContinuousStates))
-FORWARD(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t* nEventIndicators), (G->inner, nEventIndicators))
-FORWARD(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t* nContinuousStates), (G->inner, nContinuousStates))
-FORWARD(fmi3EnterStepMode, (fmi3Instance instance), (G->inner))
-FORWARD(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues), (G->inner, valueReferences, nValueReferences, orders, values, nValues))
-FORWARD(fmi3DoStep, (fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean* eventHandlingNeeded, fmi3Boolean* terminateSimulation, fmi3Boolean* earlyReturn, fmi3Float64* lastSuccessfulTime), (G->inner, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime))
-REFUSE(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime))
+#define ME "Model Exchange: this FMU is co-simulation only"
+UNSUPPORTED(fmi3EnterEventMode, (fmi3Instance instance), (instance), "no event mode")
+UNSUPPORTED(fmi3GetNumberOfVariableDependencies, (fmi3Instance instance, fmi3ValueReference valueReference, size_t *nDependencies), (instance, valueReference, nDependencies), "providesPerElementDependencies is false")
+UNSUPPORTED(fmi3GetVariableDependencies, (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t nDependencies), (instance, dependent, elementIndicesOfDependent, independents, elementIndicesOfIndependents, dependencyKinds, nDependencies), "providesPerElementDependencies is false")
+UNSUPPORTED(fmi3GetDirectionalDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), (instance, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity), "providesDirectionalDerivatives is false")
+UNSUPPORTED(fmi3GetAdjointDerivative, (fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity), (instance, unknowns, nUnknowns, knowns, nKnowns, seed, nSeed, sensitivity, nSensitivity), "providesAdjointDerivatives is false")
+UNSUPPORTED(fmi3EnterConfigurationMode, (fmi3Instance instance), (instance), "no structural parameters")
+UNSUPPORTED(fmi3ExitConfigurationMode, (fmi3Instance instance), (instance), "no structural parameters")
+UNSUPPORTED(fmi3GetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]), (instance, valueReferences, nValueReferences, intervals, qualifiers), "no clocks")
+UNSUPPORTED(fmi3GetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[]), (instance, valueReferences, nValueReferences, counters, resolutions, qualifiers), "no clocks")
+UNSUPPORTED(fmi3GetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3Float64 shifts[]), (instance, valueReferences, nValueReferences, shifts), "no clocks")
+UNSUPPORTED(fmi3GetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]), (instance, valueReferences, nValueReferences, counters, resolutions), "no clocks")
+UNSUPPORTED(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 intervals[]), (instance, valueReferences, nValueReferences, intervals), "no clocks")
+UNSUPPORTED(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), (instance, valueReferences, nValueReferences, counters, resolutions), "no clocks")
+UNSUPPORTED(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Float64 shifts[]), (instance, valueReferences, nValueReferences, shifts), "no clocks")
+UNSUPPORTED(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), (instance, valueReferences, nValueReferences, counters, resolutions), "no clocks")
+UNSUPPORTED(fmi3EvaluateDiscreteStates, (fmi3Instance instance), (instance), "no event mode")
+UNSUPPORTED(fmi3UpdateDiscreteStates, (fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate, fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged, fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime), (instance, discreteStatesNeedUpdate, terminateSimulation, nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime), "no event mode")
+UNSUPPORTED(fmi3EnterContinuousTimeMode, (fmi3Instance instance), (instance), ME)
+UNSUPPORTED(fmi3CompletedIntegratorStep, (fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation), (instance, noSetFMUStatePriorToCurrentPoint, enterEventMode, terminateSimulation), ME)
+UNSUPPORTED(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time), (instance, time), ME)
+UNSUPPORTED(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 continuousStates[], size_t nContinuousStates), (instance, continuousStates, nContinuousStates), ME)
+UNSUPPORTED(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates), (instance, derivatives, nContinuousStates), ME)
+UNSUPPORTED(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators), (instance, eventIndicators, nEventIndicators), ME)
+UNSUPPORTED(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates), (instance, continuousStates, nContinuousStates), ME)
+UNSUPPORTED(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates), (instance, nominals, nContinuousStates), ME)
+UNSUPPORTED(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t *nEventIndicators), (instance, nEventIndicators), ME)
+UNSUPPORTED(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t *nContinuousStates), (instance, nContinuousStates), ME)
+UNSUPPORTED(fmi3EnterStepMode, (fmi3Instance instance), (instance), "no event mode: the instance is in step mode after initialisation")
+UNSUPPORTED(fmi3GetOutputDerivatives, (fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues), (instance, valueReferences, nValueReferences, orders, values, nValues), "maxOutputDerivativeOrder is 0")
+UNSUPPORTED(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference clockReference, fmi3Float64 activationTime), (instance, clockReference, activationTime), "Scheduled Execution")

@@ -1,50 +1,253 @@
 /*
- * guard_common.h -- what fmi2_guard.c and fmi3_guard.c share: the instance-pool limit, loading libpython
- * for hosts that are not Python, loading pythonfmu's library beside the guard, and two string helpers.
- * Included by both (each is compiled on its own by build_fmus.py).
+ * guard_common.h -- what fmi2_guard.c and fmi3_guard.c share:
+ *   - the one table of which call is allowed in which state (after the FMI 2.0 and FMI 3.0 co-simulation
+ *     state machines, as the Modelica Association's Reference-FMUs encode them with state masks), the
+ *     state transitions and the mapping of what pythonfmu(3) returns;
+ *   - the checks of value references against the FMU's own variable table (compiled in per FMU by
+ *     build_fmus.py: HS_VAR_KINDS), so that a bad value reference or a variable that may not be set now is
+ *     refused in C and never reaches Python;
+ *   - FMU-state handles owned by the guard (a registry, a header on serialised states);
+ *   - one process-wide "core" per guard build: the first copy of a guard build that a process loads
+ *     serves every later copy of the same build (found by its SONAME, HS_SONAME), so a host that loads
+ *     the FMU from a new folder each time maps that copy only while it uses it, and pythonfmu's library once;
+ *   - the instance-pool limit, loading libpython for hosts that are not Python, string helpers.
+ * Included by both (each is compiled per FMU by build_fmus.py with -include of its variables header).
+ *
+ * Statuses: FMI 2.0 and FMI 3.0 number OK, Warning, Discard, Error, Fatal alike (0..4): HS_OK ... HS_FATAL.
  */
 #ifndef HYDROSERVO_GUARD_COMMON_H
 #define HYDROSERVO_GUARD_COMMON_H
 
 #include <dlfcn.h>
 #include <pthread.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#ifndef HS_SONAME
+#error "build_fmus.py defines HS_SONAME (and the variables header) for each guard it compiles"
+#endif
+
+enum { HS_OK = 0, HS_WARNING = 1, HS_DISCARD = 2, HS_ERROR = 3, HS_FATAL = 4 };
+
+/* ---- states and the one table of allowed calls ------------------------------------------------------ */
+enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INIT = 1 << 1,        /* initialisation mode */
+    ST_STEP = 1 << 2,        /* FMI 2.0 stepComplete / FMI 3.0 Step Mode */
+    ST_TERMINATED = 1 << 3,
+    ST_FAILED = 1 << 4,      /* a call failed (fmi2Error/fmi3Error); Python is intact */
+    ST_BROKEN = 1 << 5       /* pythonfmu(3) returned Fatal: its Python objects are released, forward nothing */
+};
+#define ST_ALIVE (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
+#define ST_ANY (ST_ALIVE | ST_BROKEN)
+
+/* Which call is allowed where.  Decision on getters after an error: allowed (FMI 2.0 lists fmi2Get* in
+   its "error" state "for debugging"; FMI 3.0 lets an importer read values after fmi3Error for diagnostics);
+   the values are those the instance had when it stopped.  A call outside its states, or with bad
+   arguments, is refused with Error and changes nothing: the instance goes on where it was. */
+#define MASK_DEBUG_LOGGING ST_ANY
+#define MASK_SETUP_EXPERIMENT ST_INSTANTIATED
+#define MASK_ENTER_INIT ST_INSTANTIATED
+#define MASK_EXIT_INIT ST_INIT
+#define MASK_TERMINATE ST_STEP
+#define MASK_RESET ST_ALIVE
+#define MASK_GET_VALUES_FMI2 (ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
+#define MASK_GET_VALUES_FMI3 (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
+#define MASK_SET_VALUES (ST_INSTANTIATED | ST_INIT | ST_STEP)   /* per variable: see var_settable */
+#define MASK_GET_STATE (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED)   /* not of a failed instance */
+#define MASK_SET_STATE ST_ALIVE
+#define MASK_STATE_OBJECT ST_ALIVE                              /* free, size, serialise, deserialise */
+#define MASK_DO_STEP ST_STEP
+#define MASK_STEP_STATUS (ST_STEP | ST_TERMINATED | ST_FAILED)
+
+static const char *state_name(int s) {
+    switch (s) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initialization mode";
+    case ST_STEP: return "step mode";
+    case ST_TERMINATED: return "terminated";
+    case ST_FAILED: return "error (stopped after a failed call)";
+    default: return "broken (after a fatal error)";
+    }
+}
+
+/* ---- what both guards' instance records start with ------------------------------------------------- */
+typedef struct GuardBase {
+    int state;            /* one ST_ bit */
+    int error_logged;     /* the FMU logged an error during the current call */
+    int host_logging;     /* the host's loggingOn: pythonfmu(3) always logs to us, we filter */
+    void (*say)(struct GuardBase *, int status, const char *msg);   /* to the host's logger, if any */
+} GuardBase;
+
+static void sayf(GuardBase *b, int status, const char *fmt, const char *a, const char *c) {
+    char msg[512];
+    snprintf(msg, sizeof(msg), fmt, a ? a : "", c ? c : "");
+    b->say(b, status, msg);
+}
+
+/* the call ``fn`` is allowed in the current state; if not, say why (the caller returns Error) */
+static int allowed(GuardBase *b, int mask, const char *fn) {
+    if (b->state & mask) return 1;
+    sayf(b, HS_ERROR, "%s is not allowed in state %s (refused; the instance is unchanged)", fn, state_name(b->state));
+    return 0;
+}
+
+/* what a forwarded call returned: Fatal breaks the instance, an Error (returned or logged) stops it */
+static int finish(GuardBase *b, int s, const char *fn) {
+    if (s == HS_FATAL || s == HS_ERROR || b->error_logged) {
+        int was = b->state;
+        b->state = (s == HS_FATAL || was == ST_BROKEN) ? ST_BROKEN : ST_FAILED;
+        if (was != ST_FAILED && was != ST_BROKEN)
+            sayf(b, HS_ERROR, "%s failed; this instance is stopped (free it, reset it or restore a state)", fn, NULL);
+        return HS_ERROR;
+    }
+    return s;
+}
+
+/* ---- the FMU's variables (HS_VAR_KINDS from build_fmus.py: one entry per value reference) ----------- */
+enum { VK_NONE = 0, VK_PARAMETER = 1, VK_INPUT = 2, VK_OUTPUT = 3, VK_INDEPENDENT = 4 };
+static const unsigned char VAR_KINDS[] = HS_VAR_KINDS;
+#define N_VARS (sizeof(VAR_KINDS) / sizeof(VAR_KINDS[0]))
+
+static int var_settable(int kind, int state) {
+    if (kind == VK_PARAMETER) return (state & (ST_INSTANTIATED | ST_INIT)) != 0;   /* fixed parameters */
+    if (kind == VK_INPUT) return (state & (ST_INSTANTIATED | ST_INIT | ST_STEP)) != 0;
+    return 0;   /* outputs and the independent variable are never set */
+}
+
+/* every value reference names a Float64/Real variable (and may be set now, for a setter) */
+static int check_real_vrs(GuardBase *b, const unsigned int vr[], size_t nvr, int set, const char *fn) {
+    char num[32], why[96];
+    if (nvr > 0 && vr == NULL) { sayf(b, HS_ERROR, "%s: the value-reference array is NULL", fn, NULL); return 0; }
+    for (size_t i = 0; i < nvr; i++) {
+        unsigned int r = vr[i];
+        if (r >= N_VARS || VAR_KINDS[r] == VK_NONE) {
+            snprintf(num, sizeof(num), "%u", r);
+            sayf(b, HS_ERROR, "%s: value reference %s is not a variable of this FMU (refused)", fn, num);
+            return 0;
+        }
+        if (set && !var_settable(VAR_KINDS[r], b->state)) {
+            static const char *kinds[] = {"", "a fixed parameter", "an input", "an output", "the independent variable"};
+            snprintf(why, sizeof(why), "%u (%s) may not be set in state %s", r, kinds[VAR_KINDS[r]], state_name(b->state));
+            sayf(b, HS_ERROR, "%s: value reference %s (refused)", fn, why);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* every variable of the project's FMUs is Real/Float64: a typed call of another type names none */
+static int check_no_vrs(GuardBase *b, const unsigned int vr[], size_t nvr, const char *type, const char *fn) {
+    (void)vr;
+    if (nvr == 0) return 1;
+    sayf(b, HS_ERROR, "%s: this FMU has no %s variables (refused)", fn, type);
+    return 0;
+}
+
+/* ---- FMU states: handles owned by the guard ----------------------------------------------------------- */
+#define STATE_MAGIC 0x48535631u   /* "HSV1" */
+typedef struct HState {
+    unsigned int magic;
+    void *inner;          /* pythonfmu(3)'s state (a Python object) */
+    int mode;             /* the guard state it was taken in */
+    struct HState *next;  /* in the registry */
+} HState;
+static HState *g_states = NULL;
+static pthread_mutex_t g_states_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static HState *state_new(void *inner, int mode) {
+    HState *s = (HState *)calloc(1, sizeof(HState));
+    if (!s) return NULL;
+    s->magic = STATE_MAGIC;
+    s->inner = inner;
+    s->mode = mode;
+    pthread_mutex_lock(&g_states_lock);
+    s->next = g_states;
+    g_states = s;
+    pthread_mutex_unlock(&g_states_lock);
+    return s;
+}
+
+/* a state this guard handed out and has not freed (a stale or foreign pointer is never dereferenced) */
+static int state_known(const void *p) {
+    if (p == NULL) return 0;
+    pthread_mutex_lock(&g_states_lock);
+    HState *s = g_states;
+    while (s && (const void *)s != p) s = s->next;
+    pthread_mutex_unlock(&g_states_lock);
+    return s != NULL;
+}
+
+static void state_forget(HState *p) {
+    pthread_mutex_lock(&g_states_lock);
+    for (HState **l = &g_states; *l; l = &(*l)->next) {
+        if (*l == p) { *l = p->next; break; }
+    }
+    pthread_mutex_unlock(&g_states_lock);
+    p->magic = 0;
+    free(p);
+}
+
+/* serialised states: "HSV1", the mode, the payload's length and FNV-1a hash, then pythonfmu's bytes */
+#define STATE_HEADER 24
+static uint64_t fnv1a(const unsigned char *p, size_t n) {
+    uint64_t h = 1469598103934665603ull;
+    for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
+    return h;
+}
+static void put64(unsigned char *p, uint64_t v) { for (int i = 0; i < 8; i++) p[i] = (unsigned char)(v >> (8 * i)); }
+static uint64_t get64(const unsigned char *p) {
+    uint64_t v = 0;
+    for (int i = 0; i < 8; i++) v |= (uint64_t)p[i] << (8 * i);
+    return v;
+}
+static void header_write(unsigned char *out, int mode, const unsigned char *payload, size_t n) {
+    put64(out, STATE_MAGIC);
+    out[4] = (unsigned char)mode;
+    put64(out + 8, (uint64_t)n);
+    put64(out + 16, fnv1a(payload, n));
+}
+/* the payload of a serialised state, or NULL if the bytes are not one (``mode``: its guard state) */
+static const unsigned char *header_read(const unsigned char *in, size_t size, int *mode, size_t *n) {
+    if (in == NULL || size < STATE_HEADER) return NULL;
+    if ((get64(in) & 0xffffffffu) != STATE_MAGIC) return NULL;
+    *mode = in[4];
+    *n = (size_t)get64(in + 8);
+    if (*n != size - STATE_HEADER || fnv1a(in + STATE_HEADER, *n) != get64(in + 16)) return NULL;
+    if (!(*mode & (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED))) return NULL;
+    return in + STATE_HEADER;
+}
+
+/* ---- one core per guard build in a process ----------------------------------------------------------- */
+/* 1 if this copy of the guard serves the calls itself, 0 if an earlier copy of the same build does: then
+   ``forward`` (the caller's table of the core's functions) is filled by ``resolve``.  The core pins itself
+   (its pool and pythonfmu's instances outlive a host that unloads it); other copies do not, and unmap when
+   the host unloads them. */
+static int core_route(void *anchor, void (*resolve)(void *core_handle)) {
+    void *h = dlopen(HS_SONAME, RTLD_NOW | RTLD_NOLOAD);
+    Dl_info mine, first;
+    int self = 1;
+    if (h) {
+        void *sym = dlsym(h, "hydroservo_guard_anchor");
+        if (sym && dladdr(anchor, &mine) && dladdr(sym, &first) && mine.dli_fbase != first.dli_fbase) {
+            resolve(h);   /* keeps the reference dlopen took: the core is pinned anyway */
+            self = 0;
+        } else {
+            dlclose(h);
+        }
+    }
+    if (self && dladdr(anchor, &mine) && mine.dli_fname) dlopen(mine.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    return self;
+}
+
+/* ---- the instance pool --------------------------------------------------------------------------------- */
 /* at most this many freed instances are kept; HYDROSERVO_INSTANCE_POOL=N sets another limit, 0 none */
 #define POOL_MAX 64
 static int pool_limit(void) {
     const char *env = getenv("HYDROSERVO_INSTANCE_POOL");
     return env && *env ? atoi(env) : POOL_MAX;
-}
-
-/* a C host (or a tool) has not loaded Python: make libpython's symbols global before pythonfmu needs them */
-static void ensure_python(void) {
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;   /* host is Python or preloaded it */
-    const char *env = getenv("HYDROSERVO_LIBPYTHON");
-    const char *names[] = {env, "libpython3.13.so.1.0", "libpython3.12.so.1.0", "libpython3.11.so.1.0",
-                           "libpython3.10.so.1.0", "libpython3.so", NULL};
-    for (int i = 0; i < (int)(sizeof(names) / sizeof(names[0])); i++) {
-        if (names[i] && dlopen(names[i], RTLD_NOW | RTLD_GLOBAL)) return;
-    }
-}
-
-/* dlopen ``name`` from the folder of the library that holds ``anchor`` (this guard), after making sure
-   libpython is there; the guard then pins itself in memory, so that its pool and pythonfmu's instances
-   outlive a host that unloads it.  NULL if either step fails. */
-static void *open_beside_guard(void *anchor, const char *name) {
-    Dl_info info;
-    if (!dladdr(anchor, &info) || !info.dli_fname) return NULL;
-    char path[4096];
-    strncpy(path, info.dli_fname, sizeof(path) - 64);
-    path[sizeof(path) - 64] = '\0';
-    char *slash = strrchr(path, '/');
-    if (slash) slash[1] = '\0'; else path[0] = '\0';
-    strncat(path, name, 63);
-    ensure_python();
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (lib) dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
-    return lib;
 }
 
 /* Keep guard record ``g`` (a struct with ``char name[]`` and ``next``) in the pool ``pool`` of ``size``
@@ -71,6 +274,67 @@ static void *open_beside_guard(void *anchor, const char *name) {
         pthread_mutex_unlock(&(lock));                                                         \
     } while (0)
 
+/* ---- libpython for hosts that are not Python ------------------------------------------------------------ */
+#ifndef HS_BUILD_LIBPYTHON
+#define HS_BUILD_LIBPYTHON ""
+#endif
+/* HYDROSERVO_LIBPYTHON, if set, is the only libpython tried (an override that cannot be loaded is an error,
+   not a silent fallback); else the libpython the FMU was built with (a C host on the build machine then
+   needs nothing), then the usual names.  0 if no libpython could be loaded (``tried`` says what was tried). */
+static int ensure_python(char *tried, size_t n) {
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return 1;   /* host is Python or preloaded it */
+    const char *env = getenv("HYDROSERVO_LIBPYTHON");
+    const char *names[] = {HS_BUILD_LIBPYTHON, "libpython3.13.so.1.0", "libpython3.12.so.1.0",
+                           "libpython3.11.so.1.0", "libpython3.10.so.1.0", "libpython3.so"};
+    tried[0] = '\0';
+    if (env && *env) {
+        if (dlopen(env, RTLD_NOW | RTLD_GLOBAL)) return 1;
+        snprintf(tried, n, "HYDROSERVO_LIBPYTHON=%s: %s", env, dlerror());
+        return 0;
+    }
+    for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++) {
+        if (!*names[i]) continue;
+        if (dlopen(names[i], RTLD_NOW | RTLD_GLOBAL)) return 1;
+        size_t used = strlen(tried);
+        snprintf(tried + used, n - used, "%s%s", used ? ", " : "", names[i]);
+    }
+    return 0;
+}
+
+/* dlopen ``name`` from the folder of the library that holds ``anchor`` (this guard); NULL if it fails */
+static void *open_beside_guard(void *anchor, const char *name) {
+    Dl_info info;
+    if (!dladdr(anchor, &info) || !info.dli_fname) return NULL;
+    char path[4096];
+    snprintf(path, sizeof(path), "%s", info.dli_fname);
+    char *slash = strrchr(path, '/');
+    if (slash) slash[1] = '\0'; else path[0] = '\0';
+    size_t used = strlen(path);
+    snprintf(path + used, sizeof(path) - used, "%s", name);
+    return dlopen(path, RTLD_NOW | RTLD_LOCAL);
+}
+
+/* the resource folder ``loc`` (a file:// URI in FMI 2.0, a path in FMI 3.0) no longer exists: a pooled
+   instance of it can never be handed out again (FMPy deletes its extraction folder after each call) */
+#include <sys/stat.h>
+static int folder_gone(const char *loc) {
+    if (!loc || !*loc) return 0;
+    char path[4096];
+    const char *p = loc;
+    if (strncmp(p, "file://", 7) == 0) p += 7;
+    else if (strncmp(p, "file:", 5) == 0) p += 5;
+    if (strncmp(p, "localhost/", 10) == 0) p += 9;
+    size_t j = 0;
+    for (size_t i = 0; p[i] && j + 1 < sizeof(path); i++) {
+        unsigned int hex;
+        if (p[i] == '%' && p[i + 1] && p[i + 2] && sscanf(p + i + 1, "%2x", &hex) == 1) { path[j++] = (char)hex; i += 2; }
+        else path[j++] = p[i];
+    }
+    path[j] = '\0';
+    struct stat st;
+    return stat(path, &st) != 0;
+}
+
 static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
 
 static char *copy(const char *s) {
@@ -79,5 +343,8 @@ static char *copy(const char *s) {
     if (d) memcpy(d, s ? s : "", n);
     return d;
 }
+
+/* a non-empty instance name (FMI 2.0 and 3.0 both require one) */
+static int name_ok(const char *s) { return s != NULL && *s != '\0'; }
 
 #endif
