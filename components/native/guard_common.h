@@ -56,11 +56,11 @@ enum {
 #define MASK_GET_VALUES_FMI2 (ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
 #define MASK_GET_VALUES_FMI3 (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
 #define MASK_SET_VALUES (ST_INSTANTIATED | ST_INIT | ST_STEP)   /* per variable: see var_settable */
-#define MASK_GET_STATE (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED)   /* not of a failed instance */
+#define MASK_GET_STATE ST_ALIVE     /* FMI 2.0 allows it in the error state too (a restore then stops it again) */
 #define MASK_SET_STATE ST_ALIVE
 #define MASK_STATE_OBJECT ST_ALIVE                              /* free, size, serialise, deserialise */
 #define MASK_DO_STEP ST_STEP
-#define MASK_STEP_STATUS (ST_STEP | ST_TERMINATED | ST_FAILED)
+#define MASK_STEP_STATUS (ST_STEP | ST_TERMINATED)
 
 static const char *state_name(int s) {
     switch (s) {
@@ -216,7 +216,7 @@ static const unsigned char *header_read(const unsigned char *in, size_t size, in
     *mode = in[4];
     *n = (size_t)get64(in + 8);
     if (*n != size - STATE_HEADER || fnv1a(in + STATE_HEADER, *n) != get64(in + 16)) return NULL;
-    if (!(*mode & (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED))) return NULL;
+    if (!(*mode & ST_ALIVE) || (*mode & (*mode - 1))) return NULL;   /* one state bit, not broken */
     return in + STATE_HEADER;
 }
 
