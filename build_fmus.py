@@ -41,6 +41,8 @@ if str(ROOT) not in sys.path:
 from components.adapters import FMU_NAMES  # noqa: E402
 
 DEFAULT_DEST = ROOT / "fmus"
+#: where ``--docs`` writes the FMU reference pages
+DOCS_DEST = ROOT / "docs" / "fmus"
 #: the FMI 3.0 edition goes into this folder of the destination
 FMI3_SUBDIR = "fmi3"
 
@@ -426,6 +428,10 @@ def rewrite_fmu(fmu: Path, table: dict[str, dict], guarded: bool = True, package
                 zout.write(guard, item.filename)
                 continue
             zout.writestr(item, data)
+        if fmu.stem in FMU_NAMES:   # the FMU's documentation entry point (FMI 2.0 and 3.0): its reference page
+            from components.adapters.reference import page, to_html
+
+            zout.writestr("documentation/index.html", to_html(page(fmu.stem), fmu.stem))
         if package:
             for rel, data in (pythonfmu3_runtime() if fmi3 else pythonfmu_runtime()).items():
                 zout.writestr(f"resources/{package}/{rel}", data)
@@ -490,6 +496,8 @@ def main(argv: list[str] | None = None) -> int:
                         f"FMI 3.0 into DEST/{FMI3_SUBDIR} (default: both)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
     parser.add_argument("--markdown", action="store_true", help="print the FMUs' variable tables (README) and exit")
+    parser.add_argument("--docs", nargs="?", const=DOCS_DEST, type=Path, metavar="DIR",
+                        help=f"write the FMU reference pages (default {DOCS_DEST.relative_to(ROOT)}/) and exit")
     parser.add_argument("--unguarded", action="store_true",
                         help="build without the C guard layer (no C compiler): the FMUs then carry pythonfmu's plain "
                              "binary, whose exceptions are fatal and can crash a host (see docs); without this option "
@@ -497,6 +505,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.markdown:
         print(variables_markdown())
+        return 0
+    if args.docs:
+        from components.adapters.reference import pages
+
+        args.docs.mkdir(parents=True, exist_ok=True)
+        for file, text in pages().items():
+            (args.docs / file).write_text(text, encoding="utf-8")
+            if not args.quiet:
+                print(f"wrote {args.docs / file}")
         return 0
     for fmi in (args.fmi,) if args.fmi else (2, 3):
         dest = args.dest if fmi == 2 else args.dest / FMI3_SUBDIR
