@@ -473,21 +473,6 @@ def build_one(name: str, dest: Path, guarded: bool = True, package: tuple[str, P
     return fmu
 
 
-def variables_markdown() -> str:
-    """Markdown tables of every FMU's inputs and outputs (the README section is generated from this)."""
-    lines = []
-    for name in FMU_NAMES:
-        cls = getattr(importlib.import_module(f"components.adapters.{name}"), name)
-        lines += [f"**{name}** -- {cls.description}", "", "| variable | causality | unit | description |",
-                  "|---|---|---|---|"]
-        for kind, group in (("input", cls.INPUTS), ("output", cls.OUTPUTS)):
-            for v in group:
-                lines.append(f"| `{v.name}` | {kind} | {v.unit or '-'} | {v.description} |")
-        lines += ["", f"Parameters: {', '.join('`' + p.name + '`' for p in cls.PARAMETERS)} "
-                      f"(units, limits and defaults in modelDescription.xml and `components/params/`).", ""]
-    return "\n".join(lines)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default: all of {', '.join(FMU_NAMES)})")
@@ -495,7 +480,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fmi", type=int, choices=(2, 3), help="build one edition only: FMI 2.0 into DEST, "
                         f"FMI 3.0 into DEST/{FMI3_SUBDIR} (default: both)")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
-    parser.add_argument("--markdown", action="store_true", help="print the FMUs' variable tables (README) and exit")
     parser.add_argument("--docs", nargs="?", const=DOCS_DEST, type=Path, metavar="DIR",
                         help=f"write the FMU reference pages (default {DOCS_DEST.relative_to(ROOT)}/) and exit")
     parser.add_argument("--unguarded", action="store_true",
@@ -503,9 +487,6 @@ def main(argv: list[str] | None = None) -> int:
                              "binary, whose exceptions are fatal and can crash a host (see docs); without this option "
                              "a missing compiler fails the build")
     args = parser.parse_args(argv)
-    if args.markdown:
-        print(variables_markdown())
-        return 0
     if args.docs:
         from components.adapters.reference import pages
 

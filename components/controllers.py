@@ -11,7 +11,7 @@ hold)::
 the controller samples at ``k*T_s`` whatever the communication step is: when
 the step is a divisor of ``T_s`` (the papers' 0.1 ms and 5 ms) every sample
 sees its inputs at exactly ``t_k``; otherwise it uses the latest inputs the
-master has set before ``t_k`` (documented in the README).
+master has set before ``t_k`` (documented in docs/design-of-the-cut.md and the README limits).
 """
 from __future__ import annotations
 

@@ -250,13 +250,6 @@ def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path, fmi):
     assert broken.returncode != 0 and "instantiate" in broken.stderr
 
 
-def test_readme_lists_every_fmu_variable():
-    """The README's tables come from build_fmus.py --markdown; keep them current."""
-    import build_fmus
-    readme = (build_fmus.ROOT / "README.md").read_text()
-    assert build_fmus.variables_markdown().strip() in readme
-
-
 EXIT_SCRIPT = """
 import sys, fmpy
 from fmpy import read_model_description
