@@ -174,8 +174,10 @@ PYTHONFMU3_LIB = "pythonfmu3-export.so"
 
 
 #: what the guard's variable table calls each causality (guard_common.h: VK_*)
-GUARD_KINDS = {"parameter": 1, "input": 2, "output": 3, "independent": 4}
-GUARD_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror")
+GUARD_KINDS = {"parameter": 1, "input": 2, "output": 3, "independent": 4, "local": 5, "calculatedParameter": 5}
+#: -Bsymbolic: the guard's references to its own symbols never bind to another library's (a host that loads
+#: FMUs with RTLD_GLOBAL, as JNA does, would otherwise give one guard another's functions and data)
+GUARD_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", "-Wl,-Bsymbolic")
 
 
 class GuardBuildError(RuntimeError):
@@ -198,6 +200,12 @@ def build_libpython() -> str:
     return str(path) if path.exists() else ""
 
 
+def c_string(text: str) -> str:
+    """``text`` as a C string literal (every byte outside printable ASCII, quotes and backslashes escaped)."""
+    return '"' + "".join(chr(b) if 32 <= b < 127 and chr(b) not in '"\\?' else f"\\{b:03o}"
+                         for b in text.encode("utf-8")) + '"'
+
+
 def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tuple[str, str]:
     """The per-FMU header of the guard (variable kinds by value reference, GUID, SONAME, build libpython)
     and its SONAME: the hash of everything the compiled guard is made of, so that two copies of one FMU
@@ -207,16 +215,20 @@ def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tu
     root = ET.fromstring(model_description)
     kinds: dict[int, int] = {}
     for var in root.iter("ScalarVariable" if fmi == 2 else "Float64"):
-        kinds[int(var.get("valueReference"))] = GUARD_KINDS.get(var.get("causality", "local"), 0)
+        causality = var.get("causality", "local")
+        tunable = causality == "parameter" and var.get("variability") == "tunable"   # settable like an input
+        kinds[int(var.get("valueReference"))] = GUARD_KINDS["input"] if tunable else GUARD_KINDS.get(causality, 5)
     others = [v for v in root.find("ModelVariables") if v.tag not in ("ScalarVariable", "Float64")] if fmi == 3 else []
     others += [v for v in root.iter("ScalarVariable") if v.find("Real") is None] if fmi == 2 else []
     if others:   # the guard answers typed calls of other types itself: every variable must be Real/Float64
         raise GuardBuildError(f"the guard supports Real/Float64 variables only, not {others[0].get('name')}")
+    if kinds and max(kinds) > 100_000:
+        raise GuardBuildError(f"value reference {max(kinds)} is too large for the guard's variable table")
     table = [kinds.get(vr, 0) for vr in range(max(kinds) + 1)] if kinds else [0]
     guid = root.get("guid" if fmi == 2 else "instantiationToken", "")
     body = (f'#define HS_VAR_KINDS {{{", ".join(map(str, table))}}}\n'
-            f'#define HS_GUID "{guid}"\n'
-            f'#define HS_BUILD_LIBPYTHON "{build_libpython()}"\n')
+            f'#define HS_GUID {c_string(guid)}\n'
+            f'#define HS_BUILD_LIBPYTHON {c_string(build_libpython())}\n')
     source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
     digest = hashlib.sha256()
     for part in (body.encode(), source.read_bytes(), GUARD_COMMON.read_bytes(), pythonfmu_lib,

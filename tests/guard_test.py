@@ -87,3 +87,48 @@ def test_a_missing_compiler_fails_the_build_unless_unguarded(tmp_path, monkeypat
     with zipfile.ZipFile(tmp_path / "b" / "Servovalve.fmu") as z:
         names = z.namelist()
     assert not any(n.endswith("pythonfmu-export.so") for n in names)   # pythonfmu's plain binary only
+
+
+@EDITIONS
+def test_careless_hosts_neither_hang_nor_crash(fmu_dir, fmi):
+    """An instance freed twice (it linked the pool into an endless loop), a logger that calls back into the FMU
+    (it recursed until the stack overflowed; now the nested call is refused and the error still reported),
+    a first instantiation refused and its folder deleted before the FMU is extracted anew (the core could no
+    longer find pythonfmu's library)."""
+    r = probe("guard_probe.py", "host_mishaps", str(edition(fmu_dir, fmi) / "Servovalve.fmu"), timeout=120)
+    assert r["double_free"] == "survived"
+    assert r["step_with_reentrant_logger"] == 3 and r["nested_calls"] == [3] and r["read_after"] == 0
+    assert r["empty_name"] == "refused" and r["after_folder_gone"] == 0
+
+
+@EDITIONS
+def test_fmus_loaded_with_rtld_global_keep_their_own_guard(fmu_dir, fmi):
+    r = probe("guard_probe.py", "global_", str(edition(fmu_dir, fmi) / "Servovalve.fmu"), "Servovalve,Cylinder,GearMotor",
+              timeout=120)
+    assert r["instantiated"] == ["Servovalve", "Cylinder", "GearMotor"]
+
+
+def test_calls_after_python_is_finalised_are_refused(fmu_dir, tmp_path):
+    """A C host calls fmi2Terminate and the free functions from its own atexit handler, after the guard
+    released Python (it crashed, exit 139): Error and no-ops now."""
+    import shutil
+    import zipfile
+
+    import fmpy
+    from fmpy import read_model_description
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path / "exit_host"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(Path(__file__).parent / "native" / "exit_host.c"),
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"], check=True)
+    fmu = fmu_dir / "Servovalve.fmu"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path / "sv")
+    md = read_model_description(str(fmu))
+    out = subprocess.run([str(exe), str(tmp_path / "sv" / "binaries" / "linux64" / "Servovalve.so"),
+                          f"file://{tmp_path / 'sv' / 'resources'}", md.guid], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "terminate -> 3" in out.stdout and "freed instance" in out.stdout

@@ -47,9 +47,11 @@
 typedef struct Guard {
     GuardBase b;
     fmi2Component inner;
-    const fmi2CallbackFunctions *cb; /* the host's callbacks */
+    const fmi2CallbackFunctions *cb; /* the host's callbacks: &host_cb, or NULL once freed */
+    fmi2CallbackFunctions host_cb;   /* a copy of them (the host's struct may go away) */
     fmi2CallbackFunctions inner_cb;  /* what pythonfmu gets: our logger, the host's memory functions */
     char name[256];
+    char *iname;                      /* the whole instance name (to make a new instance after a fatal error) */
     /* what a pooled instance is matched on */
     char *guid, *resources;
     fmi2Type type;
@@ -74,6 +76,7 @@ static char g_load_error[1024] = "";
    pythonfmu's library was loaded (so it runs before that library's static destructors), leaves
    both later releases with nothing to do. */
 static void release_pythonfmu_state(void) {
+    g_finalized = 1;   /* calls after this (a host's own exit-time clean-up) are refused: Python is gone */
     if (p_finalize) p_finalize();
 }
 
@@ -99,23 +102,24 @@ static void resolve_core(void *h) {
 
 static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
 static int g_self = 1;
-static void decide_route(void) { g_self = core_route((void *)&hydroservo_guard_anchor, resolve_core); }
+static void decide_route(void) { g_self = core_route(resolve_core); }
 static int route_self(void) {
     pthread_once(&g_route_once, decide_route);
     return g_self;
 }
 #define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
-static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
+static pthread_mutex_t g_load_lock = PTHREAD_MUTEX_INITIALIZER;
 
-static void load_once(void) {
+/* libpython, then pythonfmu's library beside the guard (or beside ``resources`` of this instantiation) */
+static void load_from(const char *resources) {
     char tried[768];
     if (!ensure_python(tried, sizeof(tried))) {
         snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
                  "to the libpython of a Python that has numpy and scipy, or preload it", tried);
         return;
     }
-    void *lib = open_beside_guard((void *)&hydroservo_guard_anchor, "pythonfmu-export.so");
+    void *lib = open_beside_guard("pythonfmu-export.so", resources, "linux64");
     if (!lib) {
         snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu-export.so beside the guard: %s", dlerror());
         return;
@@ -128,10 +132,14 @@ static void load_once(void) {
     g_lib = lib;
 }
 
-/* once per process, also when a host instantiates from several threads at the same time */
-static int load(void) {
-    pthread_once(&g_load_once, load_once);
-    return g_lib != NULL && p_fmi2Instantiate != NULL;
+/* once per process when it succeeds (also when a host instantiates from several threads); a failed load is
+   tried again at the next instantiation */
+static int load(const char *resources) {
+    pthread_mutex_lock(&g_load_lock);
+    if (g_lib == NULL) load_from(resources);
+    int ok = g_lib != NULL && p_fmi2Instantiate != NULL;
+    pthread_mutex_unlock(&g_load_lock);
+    return ok;
 }
 
 /* the host's FMI 2.0 logger takes a printf format: hand text over with '%' doubled, as the format itself */
@@ -141,12 +149,15 @@ static void to_host(Guard *g, fmi2String name, fmi2Status status, fmi2String cat
     char small[1024], *out = 2 * n + 1 <= sizeof(small) ? small : (char *)malloc(2 * n + 1);
     if (!out) return;
     size_t j = 0;
-    for (size_t i = 0; i < n; i++) {
-        if (text[i] == '%') out[j++] = '%';
+    for (size_t i = 0; i < n; i++) {   /* '%' is a format directive, '#' opens a variable reference (FMI 2.0) */
+        if (text[i] == '%' || text[i] == '#') out[j++] = text[i];
         out[j++] = text[i];
     }
     out[j] = '\0';
-    g->cb->logger(g->cb->componentEnvironment, name, status, category ? category : "logStatusError", out);
+    int was = g->b.busy;
+    g->b.busy = 1;   /* the host's logger must not call back into this instance */
+    g->cb->logger(g->cb->componentEnvironment, name, status, category ? category : "", out);
+    g->b.busy = was;
     if (out != small) free(out);
 }
 
@@ -171,12 +182,13 @@ static void say_base(GuardBase *b, int status, const char *msg) {
     if (c == NULL) return fmi2Error;                                                           \
     if (!allowed(&G->b, (mask), fn)) return fmi2Error;                                         \
     G->b.error_logged = 0;
-#define FINISH(fn, call) ((fmi2Status)finish(&G->b, (int)(call), fn))
+#define FINISH(fn, call) ((fmi2Status)FORWARDED(&G->b, fn, call))
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 static void destroy(Guard *g) {
+    free(g->iname);
     free(g->guid);
     free(g->resources);
     free(g);
@@ -184,13 +196,15 @@ static void destroy(Guard *g) {
 
 /* hand the host's callbacks to a (new or pooled) record; pythonfmu keeps a pointer to inner_cb */
 static void attach(Guard *g, const fmi2CallbackFunctions *functions, fmi2Boolean loggingOn) {
-    g->cb = functions;
+    g->host_cb = *functions;
+    g->cb = &g->host_cb;
     g->inner_cb = *functions;
     g->inner_cb.logger = trampoline;
     g->inner_cb.componentEnvironment = g;
     g->b.host_logging = loggingOn;
     g->b.state = ST_INSTANTIATED;
     g->b.error_logged = 0;
+    g->b.busy = 0;
     g->b.say = say_base;
 }
 
@@ -256,21 +270,25 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         refuse_instantiate(functions, instanceName, "fmi2Instantiate: fmuResourceLocation is NULL or empty (this FMU needs its resources)");
         return NULL;
     }
-    if (!load()) { refuse_instantiate(functions, instanceName, g_load_error); return NULL; }
+    if (g_finalized) return NULL;
+    if (!load(fmuResourceLocation)) { refuse_instantiate(functions, instanceName, g_load_error); return NULL; }
     Guard *g = from_pool(instanceName, fmuType, fmuGUID, fmuResourceLocation, visible);
     if (g) {
         attach(g, functions, loggingOn);
-        if (p_fmi2Reset(g->inner) == fmi2OK && !g->b.error_logged) {
+        fmi2Status r = p_fmi2Reset(g->inner);
+        if (r == fmi2OK && !g->b.error_logged) {
             p_fmi2SetDebugLogging(g->inner, fmi2True, 0, NULL);
             g->next = NULL;
             return g;
         }
-        destroy(g);   /* a reset that fails leaves pythonfmu's instance unusable: leak it, make a new one */
+        if (r != fmi2Fatal) p_fmi2FreeInstance(g->inner);   /* after Fatal pythonfmu's objects are gone: leak it */
+        destroy(g);
     }
     g = (Guard *)calloc(1, sizeof(Guard));
     if (!g) return NULL;
     attach(g, functions, loggingOn);
     snprintf(g->name, sizeof(g->name), "%s", instanceName);
+    g->iname = copy(instanceName);
     g->guid = copy(fmuGUID);
     g->resources = copy(fmuResourceLocation);
     g->type = fmuType;
@@ -278,7 +296,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     /* pythonfmu drops every message when logging is off, errors included: keep it on, filter above */
     g->inner = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &g->inner_cb, visible,
                                  fmi2True);
-    if (g->inner == NULL || !g->guid || !g->resources) {
+    if (g->inner == NULL || !g->guid || !g->resources || !g->iname) {
         if (g->inner == NULL)
             refuse_instantiate(functions, instanceName, "fmi2Instantiate: pythonfmu could not create the instance (see "
                                "the message before); a C host may have loaded a libpython without numpy/scipy: set "
@@ -291,10 +309,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 
 void fmi2FreeInstance(fmi2Component c) {
     if (!route_self()) { q_fmi2FreeInstance(c); return; }
-    if (c == NULL) return;
+    if (c == NULL || g_finalized) return;
+    if (G->b.state == ST_POOLED || G->b.busy) return;   /* freed twice, or from inside its own logger: ignored */
     /* after a fatal error pythonfmu has already released the instance's Python objects and would
        release them again in its destructor: leave that instance alone (a small leak) */
     if (G->b.state == ST_BROKEN) { destroy(G); return; }
+    G->b.state = ST_POOLED;
     G->cb = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
     Guard *g = G, *evicted = NULL;
     int pooled;
@@ -353,6 +373,13 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     ROUTE(fmi2Reset, (c));
     BEGIN("fmi2Reset", MASK_RESET)
+    if (G->b.state == ST_BROKEN) {   /* pythonfmu's instance is gone: leak it and make a new one */
+        fmi2Component fresh = p_fmi2Instantiate(G->iname, G->type, G->guid, G->resources, &G->inner_cb, G->visible, fmi2True);
+        if (fresh == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2Reset: a new instance could not be made (is the extraction folder gone?)"); return fmi2Error; }
+        G->inner = fresh;
+        G->b.state = ST_INSTANTIATED;
+        return fmi2OK;
+    }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     return FINISH("fmi2Reset", p_fmi2Reset(G->inner));
 }
@@ -434,6 +461,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
     ROUTE(fmi2FreeFMUstate, (c, s));
     if (c == NULL) return fmi2Error;
+    if (g_finalized) return fmi2OK;                        /* Python is gone: nothing can be released */
+    if (G->b.busy || G->b.state == ST_POOLED) return fmi2Error;
     if (s == NULL || *s == NULL) return fmi2OK;   /* nothing to free */
     if (!state_known(*s)) { G->b.say(&G->b, HS_ERROR, "fmi2FreeFMUstate: not a state of this FMU (or freed already)"); return fmi2Error; }
     HState *h = (HState *)*s;
@@ -446,10 +475,10 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
 /* pythonfmu's serialised bytes of ``h`` into a malloc'd buffer (NULL on failure) */
 static unsigned char *payload_of(Guard *g, HState *h, size_t *n, const char *fn) {
     size_t size = 0;
-    if (finish(&g->b, p_fmi2SerializedFMUstateSize(g->inner, h->inner, &size), fn) > HS_WARNING) return NULL;
+    if (FORWARDED(&g->b, fn, p_fmi2SerializedFMUstateSize(g->inner, h->inner, &size)) > HS_WARNING) return NULL;
     unsigned char *buf = (unsigned char *)malloc(size ? size : 1);
     if (!buf) return NULL;
-    if (finish(&g->b, p_fmi2SerializeFMUstate(g->inner, h->inner, (fmi2Byte *)buf, size), fn) > HS_WARNING) { free(buf); return NULL; }
+    if (FORWARDED(&g->b, fn, p_fmi2SerializeFMUstate(g->inner, h->inner, (fmi2Byte *)buf, size)) > HS_WARNING) { free(buf); return NULL; }
     *n = size;
     return buf;
 }
@@ -513,6 +542,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
 /* ---- what this FMU does not support: refused, the instance unchanged ---------------------------------- */
 #define UNSUPPORTED(fn, why)                                                                   \
     if (c == NULL) return fmi2Error;                                                           \
+    if (!allowed(&G->b, ST_ANY, fn)) return fmi2Error;                                         \
     G->b.say(&G->b, HS_ERROR, fn " is not supported by this FMU (" why ")");                   \
     return fmi2Error;
 

@@ -42,6 +42,7 @@ typedef struct Guard {
     fmi3InstanceEnvironment env;         /* the host's */
     fmi3LogMessageCallback logger;       /* the host's */
     char name[256];
+    char *iname;                         /* the whole instance name (to make a new instance after a fatal error) */
     char *token, *resources;             /* what a pooled instance is matched on */
     fmi3Boolean visible;
     struct Guard *next;                  /* in the pool */
@@ -57,6 +58,7 @@ static void *g_lib = NULL;
 static void (*p_finalize)(void) = NULL;
 static char g_load_error[1024] = "";
 static void release_pythonfmu_state(void) {
+    g_finalized = 1;   /* calls after this (a host's own exit-time clean-up) are refused: Python is gone */
     if (p_finalize) p_finalize();
 }
 
@@ -97,23 +99,23 @@ static void resolve_core(void *h) {
 }
 static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
 static int g_self = 1;
-static void decide_route(void) { g_self = core_route((void *)&hydroservo_guard_anchor, resolve_core); }
+static void decide_route(void) { g_self = core_route(resolve_core); }
 static int route_self(void) {
     pthread_once(&g_route_once, decide_route);
     return g_self;
 }
 #define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
-static pthread_once_t g_load_once = PTHREAD_ONCE_INIT;
+static pthread_mutex_t g_load_lock = PTHREAD_MUTEX_INITIALIZER;
 
-static void load_once(void) {
+static void load_from(const char *resources) {
     char tried[768];
     if (!ensure_python(tried, sizeof(tried))) {
         snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
                  "to the libpython of a Python that has numpy and scipy, or preload it", tried);
         return;
     }
-    void *lib = open_beside_guard((void *)&hydroservo_guard_anchor, "pythonfmu3-export.so");
+    void *lib = open_beside_guard("pythonfmu3-export.so", resources, "x86_64-linux");
     if (!lib) {
         snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu3-export.so beside the guard: %s", dlerror());
         return;
@@ -126,9 +128,13 @@ static void load_once(void) {
     g_lib = lib;
 }
 
-static int load(void) {
-    pthread_once(&g_load_once, load_once);
-    return g_lib != NULL && p_fmi3InstantiateCoSimulation != NULL;
+/* once per process when it succeeds; a failed load is tried again at the next instantiation */
+static int load(const char *resources) {
+    pthread_mutex_lock(&g_load_lock);
+    if (g_lib == NULL) load_from(resources);
+    int ok = g_lib != NULL && p_fmi3InstantiateCoSimulation != NULL;
+    pthread_mutex_unlock(&g_load_lock);
+    return ok;
 }
 
 /* pythonfmu3 logs through this: remember errors, pass the rest on to the host (FMI 3.0 messages are text) */
@@ -136,12 +142,20 @@ static void trampoline(fmi3InstanceEnvironment env, fmi3Status status, fmi3Strin
     Guard *g = (Guard *)env;
     if (status == fmi3Error || status == fmi3Fatal) g->b.error_logged = 1;
     if (!g->b.host_logging && status == fmi3OK) return;
-    if (g->logger) g->logger(g->env, status, category ? category : "logStatusError", message ? message : "");
+    if (!g->logger) return;
+    int was = g->b.busy;
+    g->b.busy = 1;   /* the host's logger must not call back into this instance */
+    g->logger(g->env, status, category ? category : "", message ? message : "");
+    g->b.busy = was;
 }
 
 static void say_base(GuardBase *b, int status, const char *msg) {
     Guard *g = (Guard *)b;
-    if (g->logger) g->logger(g->env, (fmi3Status)status, "logStatusError", msg);
+    if (!g->logger) return;
+    int was = g->b.busy;
+    g->b.busy = 1;
+    g->logger(g->env, (fmi3Status)status, "logStatusError", msg);
+    g->b.busy = was;
 }
 
 #define G ((Guard *)instance)
@@ -149,13 +163,14 @@ static void say_base(GuardBase *b, int status, const char *msg) {
     if (instance == NULL) return fmi3Error;                                                    \
     if (!allowed(&G->b, (mask), fn)) return fmi3Error;                                         \
     G->b.error_logged = 0;
-#define FINISH(fn, call) ((fmi3Status)finish(&G->b, (int)(call), fn))
+#define FINISH(fn, call) ((fmi3Status)FORWARDED(&G->b, fn, call))
 #define NEED(p, fn, what)                                                                      \
     if ((p) == NULL) { G->b.say(&G->b, HS_ERROR, fn ": " what " is NULL (refused)"); return fmi3Error; }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 static void destroy(Guard *g) {
+    free(g->iname);
     free(g->token);
     free(g->resources);
     free(g);
@@ -167,6 +182,7 @@ static void attach(Guard *g, fmi3InstanceEnvironment env, fmi3LogMessageCallback
     g->b.host_logging = loggingOn;
     g->b.state = ST_INSTANTIATED;
     g->b.error_logged = 0;
+    g->b.busy = 0;
     g->b.say = say_base;
 }
 
@@ -233,31 +249,34 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     if (eventModeUsed)
         return refuse_instantiate(instanceEnvironment, logMessage,
                                   "fmi3InstantiateCoSimulation: this FMU has no event mode (hasEventMode is false)");
-    if (nRequiredIntermediateVariables > 0)
-        return refuse_instantiate(instanceEnvironment, logMessage,
-                                  "fmi3InstantiateCoSimulation: this FMU provides no intermediate variables");
-    if (!load()) return refuse_instantiate(instanceEnvironment, logMessage, g_load_error);
+    /* requiredIntermediateVariables: this FMU never enters Intermediate Update Mode, so none is ever asked for */
+    (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)earlyReturnAllowed;
+    if (g_finalized) return NULL;
+    if (!load(resourcePath)) return refuse_instantiate(instanceEnvironment, logMessage, g_load_error);
     Guard *g = from_pool(instanceName, instantiationToken, resourcePath, visible);
     if (g) {
         attach(g, instanceEnvironment, logMessage, loggingOn);
-        if (p_fmi3Reset(g->inner) == fmi3OK && !g->b.error_logged) {
+        fmi3Status r = p_fmi3Reset(g->inner);
+        if (r == fmi3OK && !g->b.error_logged) {
             p_fmi3SetDebugLogging(g->inner, fmi3True, 0, NULL);
             g->next = NULL;
             return g;
         }
-        destroy(g);   /* a reset that fails leaves pythonfmu3's instance unusable: leak it, make a new one */
+        if (r != fmi3Fatal) p_fmi3FreeInstance(g->inner);   /* after Fatal pythonfmu3's objects are gone: leak it */
+        destroy(g);
     }
     g = (Guard *)calloc(1, sizeof(Guard));
     if (!g) return NULL;
     attach(g, instanceEnvironment, logMessage, loggingOn);
     snprintf(g->name, sizeof(g->name), "%s", instanceName);
+    g->iname = copy(instanceName);
     g->token = copy(instantiationToken);
     g->resources = copy(resourcePath);
     g->visible = visible;
     /* logging stays on inside: pythonfmu3 would drop error messages too; this layer filters */
     g->inner = p_fmi3InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, fmi3True,
                                              fmi3False, fmi3False, NULL, 0, g, trampoline, NULL);
-    if (g->inner == NULL || !g->token || !g->resources) {
+    if (g->inner == NULL || !g->token || !g->resources || !g->iname) {
         if (g->inner == NULL)
             refuse_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: pythonfmu3 could not create "
                                "the instance (see the message before); a C host may have loaded a libpython without "
@@ -290,8 +309,10 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 
 void fmi3FreeInstance(fmi3Instance instance) {
     if (!route_self()) { q_fmi3FreeInstance(instance); return; }
-    if (instance == NULL) return;
+    if (instance == NULL || g_finalized) return;
+    if (G->b.state == ST_POOLED || G->b.busy) return;   /* freed twice, or from inside its own logger: ignored */
     if (G->b.state == ST_BROKEN) { destroy(G); return; }   /* pythonfmu3 would release its objects twice */
+    G->b.state = ST_POOLED;
     G->logger = NULL;   /* the host's callbacks may go away with it: log nothing until reused */
     Guard *g = G, *evicted = NULL;
     int pooled;
@@ -345,6 +366,14 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 fmi3Status fmi3Reset(fmi3Instance instance) {
     ROUTE(fmi3Reset, (instance));
     BEGIN("fmi3Reset", MASK_RESET)
+    if (G->b.state == ST_BROKEN) {   /* pythonfmu3's instance is gone: leak it and make a new one */
+        fmi3Instance fresh = p_fmi3InstantiateCoSimulation(G->iname, G->token, G->resources, G->visible, fmi3True,
+                                                           fmi3False, fmi3False, NULL, 0, G, trampoline, NULL);
+        if (fresh == NULL) { G->b.say(&G->b, HS_ERROR, "fmi3Reset: a new instance could not be made (is the extraction folder gone?)"); return fmi3Error; }
+        G->inner = fresh;
+        G->b.state = ST_INSTANTIATED;
+        return fmi3OK;
+    }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     return FINISH("fmi3Reset", p_fmi3Reset(G->inner));
 }
@@ -481,6 +510,8 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     ROUTE(fmi3FreeFMUState, (instance, FMUState));
     if (instance == NULL) return fmi3Error;
+    if (g_finalized) return fmi3OK;                        /* Python is gone: nothing can be released */
+    if (G->b.busy || G->b.state == ST_POOLED) return fmi3Error;
     if (FMUState == NULL || *FMUState == NULL) return fmi3OK;   /* nothing to free (FMI 3.0: a no-op) */
     if (!state_known(*FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3FreeFMUState: not a state of this FMU (or freed already)"); return fmi3Error; }
     HState *h = (HState *)*FMUState;
@@ -492,10 +523,10 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 
 static unsigned char *payload_of(Guard *g, HState *h, size_t *n, const char *fn) {
     size_t size = 0;
-    if (finish(&g->b, p_fmi3SerializedFMUStateSize(g->inner, h->inner, &size), fn) > HS_WARNING) return NULL;
+    if (FORWARDED(&g->b, fn, p_fmi3SerializedFMUStateSize(g->inner, h->inner, &size)) > HS_WARNING) return NULL;
     unsigned char *buf = (unsigned char *)malloc(size ? size : 1);
     if (!buf) return NULL;
-    if (finish(&g->b, p_fmi3SerializeFMUState(g->inner, h->inner, buf, size), fn) > HS_WARNING) { free(buf); return NULL; }
+    if (FORWARDED(&g->b, fn, p_fmi3SerializeFMUState(g->inner, h->inner, buf, size)) > HS_WARNING) { free(buf); return NULL; }
     *n = size;
     return buf;
 }
@@ -576,7 +607,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 #define UNSUPPORTED(name, params, args, why)                                                   \
     fmi3Status name params {                                                                   \
         ROUTE(name, args);                                                                     \
-        if (instance != NULL) G->b.say(&G->b, HS_ERROR, #name " is not supported by this FMU (" why "); refused"); \
+        if (instance != NULL && allowed(&G->b, ST_ANY, #name)) G->b.say(&G->b, HS_ERROR, #name " is not supported by this FMU (" why "); refused"); \
         return fmi3Error;                                                                      \
     }
 #define ME "Model Exchange: this FMU is co-simulation only"

@@ -24,6 +24,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #ifndef HS_SONAME
 #error "build_fmus.py defines HS_SONAME (and the variables header) for each guard it compiles"
@@ -38,7 +39,8 @@ enum {
     ST_STEP = 1 << 2,        /* FMI 2.0 stepComplete / FMI 3.0 Step Mode */
     ST_TERMINATED = 1 << 3,
     ST_FAILED = 1 << 4,      /* a call failed (fmi2Error/fmi3Error); Python is intact */
-    ST_BROKEN = 1 << 5       /* pythonfmu(3) returned Fatal: its Python objects are released, forward nothing */
+    ST_BROKEN = 1 << 5,      /* pythonfmu(3) returned Fatal: its Python objects are released, forward nothing */
+    ST_POOLED = 1 << 6       /* freed by the host, kept for reuse: every call on the stale handle is refused */
 };
 #define ST_ALIVE (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
 #define ST_ANY (ST_ALIVE | ST_BROKEN)
@@ -52,7 +54,7 @@ enum {
 #define MASK_ENTER_INIT ST_INSTANTIATED
 #define MASK_EXIT_INIT ST_INIT
 #define MASK_TERMINATE ST_STEP
-#define MASK_RESET ST_ALIVE
+#define MASK_RESET ST_ANY          /* a broken instance is replaced by a new one (see the guards' Reset) */
 #define MASK_GET_VALUES_FMI2 (ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
 #define MASK_GET_VALUES_FMI3 (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED | ST_FAILED)
 #define MASK_SET_VALUES (ST_INSTANTIATED | ST_INIT | ST_STEP)   /* per variable: see var_settable */
@@ -69,6 +71,7 @@ static const char *state_name(int s) {
     case ST_STEP: return "step mode";
     case ST_TERMINATED: return "terminated";
     case ST_FAILED: return "error (stopped after a failed call)";
+    case ST_POOLED: return "freed";
     default: return "broken (after a fatal error)";
     }
 }
@@ -76,6 +79,7 @@ static const char *state_name(int s) {
 /* ---- what both guards' instance records start with ------------------------------------------------- */
 typedef struct GuardBase {
     int state;            /* one ST_ bit */
+    int busy;             /* inside a call into pythonfmu(3) or the host's logger: a nested call is refused */
     int error_logged;     /* the FMU logged an error during the current call */
     int host_logging;     /* the host's loggingOn: pythonfmu(3) always logs to us, we filter */
     void (*say)(struct GuardBase *, int status, const char *msg);   /* to the host's logger, if any */
@@ -87,27 +91,39 @@ static void sayf(GuardBase *b, int status, const char *fmt, const char *a, const
     b->say(b, status, msg);
 }
 
-/* the call ``fn`` is allowed in the current state; if not, say why (the caller returns Error) */
+/* set by the guard's exit handler once Python is finalised: from then on every call is refused */
+static int g_finalized = 0;
+
+/* the call ``fn`` is allowed in the current state; if not, say why (the caller returns Error).  A call made
+   from inside the host's logger or while pythonfmu(3) is busy with this instance (a host logger that calls
+   back into the FMU) is refused without a message: a message would call the logger again. */
 static int allowed(GuardBase *b, int mask, const char *fn) {
+    if (g_finalized || b->busy) return 0;
     if (b->state & mask) return 1;
     sayf(b, HS_ERROR, "%s is not allowed in state %s (refused; the instance is unchanged)", fn, state_name(b->state));
     return 0;
 }
 
-/* what a forwarded call returned: Fatal breaks the instance, an Error (returned or logged) stops it */
+/* what a forwarded call returned: Fatal breaks the instance, an Error (returned or logged) stops it.
+   ``b->busy`` was set for the call (FORWARDED) and is cleared here. */
 static int finish(GuardBase *b, int s, const char *fn) {
+    b->busy = 0;
     if (s == HS_FATAL || s == HS_ERROR || b->error_logged) {
         int was = b->state;
         b->state = (s == HS_FATAL || was == ST_BROKEN) ? ST_BROKEN : ST_FAILED;
         if (was != ST_FAILED && was != ST_BROKEN)
-            sayf(b, HS_ERROR, "%s failed; this instance is stopped (free it, reset it or restore a state)", fn, NULL);
+            sayf(b, HS_ERROR, b->state == ST_BROKEN ? "%s failed fatally; this instance is stopped (free it or reset it)"
+                                                   : "%s failed; this instance is stopped (free it, reset it or restore a state)",
+                 fn, NULL);
         return HS_ERROR;
     }
     return s;
 }
+/* forward ``call`` to pythonfmu(3) with the instance marked busy; the status as ``finish`` maps it */
+#define FORWARDED(b, fn, call) ((b)->busy = 1, finish((b), (int)(call), (fn)))
 
 /* ---- the FMU's variables (HS_VAR_KINDS from build_fmus.py: one entry per value reference) ----------- */
-enum { VK_NONE = 0, VK_PARAMETER = 1, VK_INPUT = 2, VK_OUTPUT = 3, VK_INDEPENDENT = 4 };
+enum { VK_NONE = 0, VK_PARAMETER = 1, VK_INPUT = 2, VK_OUTPUT = 3, VK_INDEPENDENT = 4, VK_LOCAL = 5 };
 static const unsigned char VAR_KINDS[] = HS_VAR_KINDS;
 #define N_VARS (sizeof(VAR_KINDS) / sizeof(VAR_KINDS[0]))
 
@@ -129,7 +145,8 @@ static int check_real_vrs(GuardBase *b, const unsigned int vr[], size_t nvr, int
             return 0;
         }
         if (set && !var_settable(VAR_KINDS[r], b->state)) {
-            static const char *kinds[] = {"", "a fixed parameter", "an input", "an output", "the independent variable"};
+            static const char *kinds[] = {"", "a fixed parameter", "an input", "an output", "the independent variable",
+                                          "a calculated variable"};
             snprintf(why, sizeof(why), "%u (%s) may not be set in state %s", r, kinds[VAR_KINDS[r]], state_name(b->state));
             sayf(b, HS_ERROR, "%s: value reference %s (refused)", fn, why);
             return 0;
@@ -190,8 +207,9 @@ static void state_forget(HState *p) {
     free(p);
 }
 
-/* serialised states: "HSV1", the mode, the payload's length and FNV-1a hash, then pythonfmu's bytes */
-#define STATE_HEADER 24
+/* serialised states: "HSV1", the mode, the build (hash of HS_SONAME: a state of another FMU or build is
+   refused here), the payload's length and FNV-1a hash, then pythonfmu's bytes */
+#define STATE_HEADER 32
 static uint64_t fnv1a(const unsigned char *p, size_t n) {
     uint64_t h = 1469598103934665603ull;
     for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
@@ -203,19 +221,21 @@ static uint64_t get64(const unsigned char *p) {
     for (int i = 0; i < 8; i++) v |= (uint64_t)p[i] << (8 * i);
     return v;
 }
+static uint64_t build_id(void) { return fnv1a((const unsigned char *)HS_SONAME, strlen(HS_SONAME)); }
 static void header_write(unsigned char *out, int mode, const unsigned char *payload, size_t n) {
     put64(out, STATE_MAGIC);
     out[4] = (unsigned char)mode;
-    put64(out + 8, (uint64_t)n);
-    put64(out + 16, fnv1a(payload, n));
+    put64(out + 8, build_id());
+    put64(out + 16, (uint64_t)n);
+    put64(out + 24, fnv1a(payload, n));
 }
 /* the payload of a serialised state, or NULL if the bytes are not one (``mode``: its guard state) */
 static const unsigned char *header_read(const unsigned char *in, size_t size, int *mode, size_t *n) {
     if (in == NULL || size < STATE_HEADER) return NULL;
-    if ((get64(in) & 0xffffffffu) != STATE_MAGIC) return NULL;
+    if ((get64(in) & 0xffffffffu) != STATE_MAGIC || get64(in + 8) != build_id()) return NULL;
     *mode = in[4];
-    *n = (size_t)get64(in + 8);
-    if (*n != size - STATE_HEADER || fnv1a(in + STATE_HEADER, *n) != get64(in + 16)) return NULL;
+    *n = (size_t)get64(in + 16);
+    if (*n != size - STATE_HEADER || fnv1a(in + STATE_HEADER, *n) != get64(in + 24)) return NULL;
     if (!(*mode & ST_ALIVE) || (*mode & (*mode - 1))) return NULL;   /* one state bit, not broken */
     return in + STATE_HEADER;
 }
@@ -225,7 +245,9 @@ static const unsigned char *header_read(const unsigned char *in, size_t size, in
    ``forward`` (the caller's table of the core's functions) is filled by ``resolve``.  The core pins itself
    (its pool and pythonfmu's instances outlive a host that unloads it); other copies do not, and unmap when
    the host unloads them. */
-static int core_route(void *anchor, void (*resolve)(void *core_handle)) {
+static const char hs_local_anchor = 0;   /* static: never interposed, even when a host loads with RTLD_GLOBAL */
+static int core_route(void (*resolve)(void *core_handle)) {
+    void *anchor = (void *)&hs_local_anchor;
     void *h = dlopen(HS_SONAME, RTLD_NOW | RTLD_NOLOAD);
     Dl_info mine, first;
     int self = 1;
@@ -301,10 +323,48 @@ static int ensure_python(char *tried, size_t n) {
     return 0;
 }
 
-/* dlopen ``name`` from the folder of the library that holds ``anchor`` (this guard); NULL if it fails */
-static void *open_beside_guard(void *anchor, const char *name) {
+/* the path of ``loc``: a file: URI (FMI 2.0's resource location; percent-escapes decoded) or a path as it is */
+static void uri_to_path(const char *loc, char *path, size_t n) {
+    const char *p = loc;
+    int uri = strncmp(p, "file:", 5) == 0;
+    if (strncmp(p, "file://", 7) == 0) p += 7;
+    else if (uri) p += 5;
+    if (uri && strncmp(p, "localhost/", 10) == 0) p += 9;
+    size_t j = 0;
+    for (size_t i = 0; p[i] && j + 1 < n; i++) {
+        unsigned int hex;
+        if (uri && p[i] == '%' && p[i + 1] && p[i + 2] && sscanf(p + i + 1, "%2x", &hex) == 1) { path[j++] = (char)hex; i += 2; }
+        else path[j++] = p[i];
+    }
+    path[j] = '\0';
+}
+
+/* dlopen ``name`` from the folder of this guard, or, if that folder is gone (the core's extraction folder
+   was deleted before it ever loaded pythonfmu), from ``platform`` beside the resources folder ``resources``
+   of the instantiation at hand; NULL if both fail */
+static void *open_beside_guard(const char *name, const char *resources, const char *platform) {
     Dl_info info;
-    if (!dladdr(anchor, &info) || !info.dli_fname) return NULL;
+    if (resources && *resources) {
+        char path[4096], alt[4200];
+        snprintf(path, sizeof(path), "%s", "");
+        if (dladdr((void *)&hs_local_anchor, &info) && info.dli_fname) {
+            snprintf(path, sizeof(path), "%s", info.dli_fname);
+            char *slash = strrchr(path, '/');
+            if (slash) slash[1] = '\0';
+            size_t used = strlen(path);
+            snprintf(path + used, sizeof(path) - used, "%s", name);
+            void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+            if (lib) return lib;
+        }
+        uri_to_path(resources, path, sizeof(path));
+        size_t len = strlen(path);
+        while (len > 0 && path[len - 1] == '/') path[--len] = '\0';
+        char *slash = strrchr(path, '/');
+        if (slash) *slash = '\0';
+        snprintf(alt, sizeof(alt), "%s/binaries/%s/%s", path, platform, name);
+        return dlopen(alt, RTLD_NOW | RTLD_LOCAL);
+    }
+    if (!dladdr((void *)&hs_local_anchor, &info) || !info.dli_fname) return NULL;
     char path[4096];
     snprintf(path, sizeof(path), "%s", info.dli_fname);
     char *slash = strrchr(path, '/');
@@ -316,21 +376,10 @@ static void *open_beside_guard(void *anchor, const char *name) {
 
 /* the resource folder ``loc`` (a file:// URI in FMI 2.0, a path in FMI 3.0) no longer exists: a pooled
    instance of it can never be handed out again (FMPy deletes its extraction folder after each call) */
-#include <sys/stat.h>
 static int folder_gone(const char *loc) {
     if (!loc || !*loc) return 0;
     char path[4096];
-    const char *p = loc;
-    if (strncmp(p, "file://", 7) == 0) p += 7;
-    else if (strncmp(p, "file:", 5) == 0) p += 5;
-    if (strncmp(p, "localhost/", 10) == 0) p += 9;
-    size_t j = 0;
-    for (size_t i = 0; p[i] && j + 1 < sizeof(path); i++) {
-        unsigned int hex;
-        if (p[i] == '%' && p[i + 1] && p[i + 2] && sscanf(p + i + 1, "%2x", &hex) == 1) { path[j++] = (char)hex; i += 2; }
-        else path[j++] = p[i];
-    }
-    path[j] = '\0';
+    uri_to_path(loc, path, sizeof(path));
     struct stat st;
     return stat(path, &st) != 0;
 }

@@ -167,7 +167,83 @@ def case_unsupported(path: str, _arg: str) -> dict:
     return dict(statuses=statuses, equal=rows == fresh)
 
 
-CASES = dict(format=case_format, fmi2_states=case_fmi2_states, unsupported=case_unsupported)
+def case_host_mishaps(path: str, _arg: str) -> dict:
+    """What a careless host does: free an instance twice, a logger that calls back into the FMU, a first
+    instantiation refused and its folder deleted before the FMU is extracted anew.  None may hang or crash."""
+    import os
+    import shutil
+
+    md = read_model_description(path)
+    fmi3 = md.fmiVersion.startswith("3")
+    out = {}
+    s, _, vr = open_slave(path, "twice")
+    s.instantiate()
+    c = s.component
+    free = s.fmi3FreeInstance if fmi3 else s.fmi2FreeInstance
+    free(c); free(c)                        # the second is ignored (it used to link the pool into a loop)
+    s2, _, _ = open_slave(path, "after")
+    s2.instantiate(); s2.freeInstance()
+    out["double_free"] = "survived"
+    # a logger that reads a value when it is told of an error: refused inside the callback, no recursion
+    calls = []
+    s3, _, vr3 = open_slave(path, "reentrant")
+
+    def logger(*args):
+        calls.append(status(lambda: s3.getFloat64([vr3["x_v"]]) if fmi3 else s3.getReal([vr3["x_v"]])))
+
+    if fmi3:
+        s3.instantiate(logMessage=logger)
+        s3.enterInitializationMode(startTime=0.0); s3.exitInitializationMode()
+        s3.setFloat64([vr3["u"]], [math.nan])
+    else:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+        cb = fmi2_callbacks()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda *a: logger())
+        s3.instantiate(callbacks=cb)
+        s3.setupExperiment(startTime=0.0); s3.enterInitializationMode(); s3.exitInitializationMode()
+        s3.setReal([vr3["u"]], [math.nan])
+    out["step_with_reentrant_logger"] = status(lambda: s3.doStep(0.0, 1e-4))
+    out["nested_calls"] = sorted(set(calls))
+    out["read_after"] = status(lambda: s3.getFloat64([vr3["x_v"]]) if fmi3 else s3.getReal([vr3["x_v"]]))
+    # a refused first instantiation, its folder deleted, the FMU extracted anew (a new build's core must
+    # still find pythonfmu's library)
+    s4, _, _ = open_slave(path, "first")
+    s4.instanceName = ""
+    try:
+        s4.instantiate()
+        out["empty_name"] = 0
+    except Exception:   # FMPy raises a plain Exception when fmi2Instantiate returns NULL
+        out["empty_name"] = "refused"
+    shutil.rmtree(s4.unzipDirectory)
+    s5, _, _ = open_slave(path, "second")
+    out["after_folder_gone"] = status(s5.instantiate)
+    s5.freeInstance()
+    out["pid"] = os.getpid()
+    return out
+
+
+def case_global(path: str, names: str) -> dict:
+    """A host that loads several FMUs with RTLD_GLOBAL (as JNA-based hosts do): each guard keeps its own
+    functions and data (it used to take another guard's anchor and call itself for ever)."""
+    import os
+
+    base = os.path.dirname(path)
+    done = []
+    for name in names.split(","):
+        p = os.path.join(base, f"{name}.fmu")
+        md = read_model_description(p)
+        d = fmpy.extract(p)
+        plat = "x86_64-linux" if md.fmiVersion.startswith("3") else "linux64"
+        ctypes.CDLL(f"{d}/binaries/{plat}/{md.coSimulation.modelIdentifier}.so", mode=os.RTLD_GLOBAL)
+        cls = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave
+        s = cls(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        s.instantiate()
+        done.append(name)
+    return dict(instantiated=done)
+
+
+CASES = dict(format=case_format, fmi2_states=case_fmi2_states, unsupported=case_unsupported,
+             host_mishaps=case_host_mishaps, global_=case_global)
 
 if __name__ == "__main__":
     print(json.dumps(CASES[sys.argv[1]](sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else "")))
