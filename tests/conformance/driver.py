@@ -244,7 +244,8 @@ class Host:
 
     def enter_init(self, label="enter_init"):
         if self.ed == 2:
-            self.call("setup_experiment", "fmi2SetupExperiment", self.inst, 0, 0.0, 0.0, 0, 0.0)
+            self.call(label.split(":")[0] + ":setup_experiment", "fmi2SetupExperiment", self.inst, 0, 0.0, 0.0, 0,
+                      0.0)
             return self.call(label, "fmi2EnterInitializationMode", self.inst)
         return self.call(label, "fmi3EnterInitializationMode", self.inst, False, 0.0, 0.0, False, 0.0)
 
@@ -258,37 +259,38 @@ class Host:
     def simple(self, label, fn):
         return self.call(label, self.p(fn), self.inst)
 
-    def to_state(self, state):
-        """Bring the fresh instance to ``state``; the statuses go into ``calls`` as ``setup:...``."""
+    def to_state(self, state, prefix="setup"):
+        """Bring the fresh instance to ``state``; the statuses go into ``calls`` as ``<prefix>:...``."""
         self.time = 0.0
         if state == "instantiated":
             return
-        self.enter_init("setup:enter_init")
+        self.enter_init(f"{prefix}:enter_init")
         if self.params:
-            self.set_f64("setup:set_params", list(self.params), list(self.params.values()))
+            self.set_f64(f"{prefix}:set_params", list(self.params), list(self.params.values()))
         if self.inputs:
-            self.set_f64("setup:set_inputs", list(self.inputs), list(self.inputs.values()))
+            self.set_f64(f"{prefix}:set_inputs", list(self.inputs), list(self.inputs.values()))
         if state == "init":
             return
         if state == "error" and not self.inputs:
             bad = self.case["bad_param"]
-            self.set_f64("setup:set_bad_param", [bad[0]], [bad[1]])
+            self.set_f64(f"{prefix}:set_bad_param", [bad[0]], [bad[1]])
             self.simple("provoke:exit_init", "ExitInitializationMode")
             return
-        self.simple("setup:exit_init", "ExitInitializationMode")
-        self.do_step("setup:step", 0.0)
+        self.simple(f"{prefix}:exit_init", "ExitInitializationMode")
+        self.do_step(f"{prefix}:step", 0.0)
         self.time = STEP
         if state == "error":
             vr = list(self.inputs)[0]
-            self.set_f64("setup:set_nan_input", [vr], [math.nan])
+            self.set_f64(f"{prefix}:set_nan_input", [vr], [math.nan])
             self.do_step("provoke:step", self.time)
         elif state == "terminated":
-            self.simple("setup:terminate", "Terminate")
+            self.simple(f"{prefix}:terminate", "Terminate")
 
-    def probe(self, label="probe"):
-        """Reset, initialise, step: the outputs (and the parameters read back) of a fresh instance."""
-        self.simple(f"{label}:reset", "Reset")
-        self.to_state("step")
+    def probe(self, label="probe", reset=True):
+        """Reset, initialise, step: the outputs must be a fresh instance's (``reset=False``: this is one)."""
+        if reset:
+            self.simple(f"{label}:reset", "Reset")
+        self.to_state("step", prefix=label)
         for k in range(1, PROBE_STEPS):
             self.do_step(f"{label}:step", k * STEP)
         self.get_f64(f"{label}:outputs", self.outputs)

@@ -136,7 +136,7 @@ class Player:
         elif name == "serialize":
             s, hist, t = self.states[arg]
             n = c_size_t()
-            h.call("fz:size", "fmi%dSerializedFMUstateSize" % h.ed, h.inst, s, addressof(n))
+            h.call("fz:size", self.fn("SerializedFMUstateSize", "SerializedFMUStateSize"), h.inst, s, addressof(n))
             data = buf(max(n.value, 1))
             h.call("fz:serialize", self.fn("SerializeFMUstate", "SerializeFMUState"), h.inst, s, addressof(data),
                    n.value)

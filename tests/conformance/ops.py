@@ -77,7 +77,8 @@ def take_state(h, label="pre:get_state"):
 
 def serialize(h, s, label="pre"):
     n = c_size_t()
-    h.call(f"{label}:size", h.p("SerializedFMUstateSize"), h.inst, s, addressof(n))
+    h.call(f"{label}:size", h.p("SerializedFMUstateSize" if h.ed == 2 else "SerializedFMUStateSize"), h.inst, s,
+           addressof(n))
     data = buf(max(n.value, 1))
     h.call(f"{label}:serialize", h.p("SerializeFMUstate" if h.ed == 2 else "SerializeFMUState"), h.inst, s,
            addressof(data), n.value)
@@ -110,9 +111,21 @@ def invoke(h, op):
         if inst is not None:
             h.inst = None
         return
-    if short in ("InstantiateModelExchange", "InstantiateScheduledExecution", "InstantiateCoSimulation",
-                 "Instantiate"):
+    if short in ("Instantiate", "InstantiateCoSimulation"):   # a second instance, beside this one
         other = h.instantiate(name=op.get("name", "other"), logger=True)
+        h.calls.append([label, "instance" if other else "NULL", None])
+        if other:
+            h.lib.fns[h.p("FreeInstance")](other)
+        return
+    if short in ("InstantiateModelExchange", "InstantiateScheduledExecution"):
+        log = h.logger()
+        h.keep.append(log)
+        res = (os.path.join(h.case["dir"], "resources") + "/").encode()
+        common = (b"other", h.case["token"].encode(), res, False, True)
+        if short == "InstantiateModelExchange":
+            other = h.lib.fns[fn](*common, None, ctypes.cast(log, c_void_p))
+        else:
+            other = h.lib.fns[fn](*common, None, ctypes.cast(log, c_void_p), None, None, None)
         h.calls.append([label, "instance" if other else "NULL", None])
         if other:
             h.lib.fns[h.p("FreeInstance")](other)
@@ -147,7 +160,8 @@ def invoke(h, op):
     if short in ("SerializeFMUstate", "SerializeFMUState"):
         s = take_state(h)
         n = c_size_t()
-        h.call("pre:size", h.p("SerializedFMUstateSize"), h.inst, s, addressof(n))
+        h.call("pre:size", h.p("SerializedFMUstateSize" if h.ed == 2 else "SerializedFMUStateSize"), h.inst, s,
+               addressof(n))
         size = n.value - 1 if variant == "short_buffer" else n.value
         data = buf(max(size, 1))
         return h.call(label, fn, inst, s, addressof(data), size)
@@ -225,6 +239,10 @@ def run_case(h, case, result):
     h.inst = h.instantiate()
     result["instantiated"] = bool(h.inst)
     if not h.inst:
+        return
+    if kind == "fresh":   # the reference: a new instance in a new process, initialised and stepped
+        h.probe(reset=False)
+        h.lib.fns[h.p("FreeInstance")](h.inst)
         return
     h.to_state(case["state"])
     for op in case.get("ops", []):

@@ -1,0 +1,33 @@
+"""Session fixtures of the conformance suite: the FMUs described and extracted once, the fresh-process
+reference outputs, and a helper that runs cases and collects the problems."""
+from __future__ import annotations
+
+import pytest
+
+from tests.conformance import runner, spec
+
+
+@pytest.fixture(scope="session")
+def fmus(fmu_dir, tmp_path_factory):
+    """{(edition, model identifier): FMUInfo} of the 18 FMUs, each extracted once."""
+    return runner.describe_all(fmu_dir, tmp_path_factory.mktemp("conformance"))
+
+
+@pytest.fixture(scope="session")
+def reference(fmus):
+    """{(edition, name): outputs} of a fresh instance (the first of its FMU in a new process), initialised
+    and stepped as every case's probe is."""
+    cases = [info.case(f"fresh-{ed}-{name}", kind="fresh") for (ed, name), info in fmus.items()]
+    results = runner.run(cases)
+    out = {}
+    for (ed, name), info in fmus.items():
+        r = results[f"fresh-{ed}-{name}"]
+        calls = {lab: (st, v) for lab, st, v in r.get("calls", [])}
+        st, values = calls.get("probe:outputs", ("missing", None))
+        out[(ed, name)] = values if st == "OK" else None
+    return out
+
+
+def report(failures: list[str], total: int) -> str:
+    head = f"{len(failures)} of {total} cases not as the standard says:\n"
+    return head + "\n".join(failures[:60]) + ("\n..." if len(failures) > 60 else "")
