@@ -147,9 +147,28 @@ def describe_rc(rc) -> str:
     return f"exit {rc}"
 
 
-def run(cases: list[dict]) -> dict[str, dict]:
-    """Results by case id; a case whose process died alone has ``crash``; ``exit`` says how a batch whose
-    cases all finished ended, if not with status 0 (the same text on each of its cases)."""
+#: child processes at a time (the machine has 2 cores)
+WORKERS = 2
+
+
+def run(cases: list[dict], workers: int = WORKERS) -> dict[str, dict]:
+    """Results by case id; a case whose process died has ``crash``; ``exit`` says how a batch whose cases
+    all finished ended, if not with status 0 (the same text on each of its cases).  The cases are split into
+    ``workers`` contiguous chunks that run side by side."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if len(cases) < 2 * workers:
+        return _run_chunk(cases)
+    size = -(-len(cases) // workers)
+    chunks = [cases[i:i + size] for i in range(0, len(cases), size)]
+    results: dict[str, dict] = {}
+    with ThreadPoolExecutor(len(chunks)) as pool:
+        for part in pool.map(_run_chunk, chunks):
+            results.update(part)
+    return results
+
+
+def _run_chunk(cases: list[dict]) -> dict[str, dict]:
     results: dict[str, dict] = {}
     pending = list(cases)
     while pending:
@@ -164,7 +183,7 @@ def run(cases: list[dict]) -> dict[str, dict]:
                     r["exit"] = f"{describe_rc(rc)} after all cases ended: {err[-800:]}"
             break
         culprit, rest = rest[0], rest[1:]
-        if len(pending) > 1:   # run it alone: does it crash by itself, or only after the others?
+        if culprit is not pending[0]:   # others ran before it: does it crash by itself?
             alone, rc1, err1 = _child([culprit])
             if alone and rc1 == 0:
                 results[culprit["id"]] = dict(alone[0], crash=f"{describe_rc(rc)} in a batch, after other "
