@@ -195,6 +195,13 @@ def check_calls(result: dict, want: frozenset, label: str = "call") -> list[str]
     return problems
 
 
+def same(a: list | None, b: list | None) -> bool:
+    """Two lists of values (as repr text) are equal: bit for bit, or numerically (-0.0 equals 0.0)."""
+    if a is None or b is None or len(a) != len(b):
+        return a == b
+    return all(x == y or float(x) == float(y) for x, y in zip(a, b))
+
+
 def probe_problems(result: dict, reference: list | None) -> list[str]:
     """The instance after the call: reset, initialised and stepped, it must give a fresh process's outputs."""
     calls = [c for c in result.get("calls", []) if c[0].startswith("probe:")]
@@ -204,7 +211,7 @@ def probe_problems(result: dict, reference: list | None) -> list[str]:
     if bad:
         return ["afterwards not usable: " + ", ".join(bad[:3])]
     got = next(v for lab, st, v in calls if lab == "probe:outputs")
-    if reference is not None and got != reference:
+    if reference is not None and not same(got, reference):
         return [f"afterwards outputs differ from a fresh process's: {got[:4]}... vs {reference[:4]}..."]
     return []
 
