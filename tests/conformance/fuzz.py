@@ -38,10 +38,11 @@ def script(seed: int, n_ops: int, has_inputs: bool) -> list[list]:
     """A random legal sequence of ``n_ops`` operations (seeded)."""
     rng = random.Random(seed)
     filled, serial = [False] * SLOTS, [False] * SLOTS
+    params = 0          # the parameter set in use: a restart mostly switches it (a state then brings its own)
     ops: list[list] = []
     while len(ops) < n_ops:
-        choices = [("step", 6), ("get", 3), ("get_state", 2), ("reset", 0.5), ("reinstantiate", 0.4),
-                   ("reload", 0.15)]
+        choices = [("step", 6), ("get", 3), ("get_state", 2), ("reset", 1.2), ("reinstantiate", 0.6),
+                   ("reload", 0.2)]
         if has_inputs:
             choices.append(("inputs", 2))
         if any(filled):
@@ -57,7 +58,8 @@ def script(seed: int, n_ops: int, has_inputs: bool) -> list[list]:
         elif op == "get":
             ops.append([op])
         elif op in ("reset", "reinstantiate", "reload"):
-            ops.append([op, rng.randrange(2)])
+            params = 1 - params if rng.random() < 0.7 else params
+            ops.append([op, params])
             if op != "reset":
                 filled = [False] * SLOTS
         elif op == "get_state":
