@@ -22,26 +22,6 @@ SEED = 1919
 NAMES = ["50%load", "%s%s%s%s%s%s%s%s", "%n%n", "Ventil_äöü_液压_🚀", "", "x" * 10_000]
 
 
-def printf_safe(message: str) -> bool:
-    """An FMI 2.0 logger is printf-like (the message is its format): only ``%%`` may appear."""
-    i = 0
-    while i < len(message):
-        if message[i] == "%":
-            if message[i + 1:i + 2] != "%":
-                return False
-            i += 2
-        else:
-            i += 1
-    return True
-
-
-def log_problems(info, result) -> list[str]:
-    if info.edition != 2:
-        return []
-    bad = [m for _, _, m in result.get("log", []) if not printf_safe(m)]
-    return [f"logged a message that is not a safe printf format: {bad[0][:120]!r}"] if bad else []
-
-
 def name_problems(info, result, name) -> list[str]:
     """The error message the FMU logged about its failure names the instance exactly as the host named it."""
     if not result.get("instantiated") or not name or len(name) > 200:
@@ -214,13 +194,13 @@ def run_classes(fmus, reference, pairs) -> None:
     failures = []
     for info, cls, case, checker in jobs:
         r = results[case["id"]]
-        problems = checker(r) + log_problems(info, r) + spec.probe_problems(r, reference[(info.edition, info.name)])
+        problems = checker(r) + spec.log_problems(info, r) + spec.probe_problems(r, reference[(info.edition, info.name)])
         if problems:
             what = case.get("inst") or [{k: (v if len(str(v)) < 60 else str(v)[:57] + "...") for k, v in o.items()}
                                         for o in case.get("ops", [])]
             name = case.get("name")
             failures.append(f"{info.name} FMI {info.edition}.0 [{cls}] {what} in {case.get('state')}"
-                            f"{'' if name == 'conf' else f' name {name[:30]!r}'}: " + "; ".join(problems))
+                            f"{f' name {name[:30]!r}' if 'inst' in case else ''}: " + "; ".join(problems))
     assert not failures, report(failures, len(jobs))
 
 

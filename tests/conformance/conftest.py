@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conformance import runner, spec
+from tests.conformance import runner
 
 
 @pytest.fixture(scope="session")
 def fmus(fmu_dir, tmp_path_factory):
     """{(edition, model identifier): FMUInfo} of the 18 FMUs, each extracted once."""
     return runner.describe_all(fmu_dir, tmp_path_factory.mktemp("conformance"))
+
+
+#: {(edition, name): the FMI functions the binary exports}, filled by the reference fixture's child
+EXPORTS: dict = {}
+#: {(edition, name): a fresh instance's outputs after its first step}, filled by the reference fixture
+AFTER_ONE_STEP: dict = {}
 
 
 @pytest.fixture(scope="session")
@@ -22,9 +28,12 @@ def reference(fmus):
     out = {}
     for (ed, name), info in fmus.items():
         r = results[f"fresh-{ed}-{name}"]
+        EXPORTS[(ed, name)] = r.get("exports", [])
         calls = {lab: (st, v) for lab, st, v in r.get("calls", [])}
         st, values = calls.get("probe:outputs", ("missing", None))
         out[(ed, name)] = values if st == "OK" else None
+        st, values = calls.get("probe:outputs1", ("missing", None))
+        AFTER_ONE_STEP[(ed, name)] = values if st == "OK" else None
     return out
 
 

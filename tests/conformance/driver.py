@@ -19,16 +19,12 @@ A case (JSON object):
 from __future__ import annotations
 
 import ctypes
-import gc
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
-import zipfile
-from ctypes import (CFUNCTYPE, POINTER, addressof, byref, c_bool, c_char, c_char_p, c_double, c_int, c_size_t,
-                    c_uint, c_uint64, c_void_p, cast)
+from ctypes import (CFUNCTYPE, addressof, c_bool, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p,
+                    cast)
 
 STATUS2 = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 STATUS3 = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal"}
@@ -291,6 +287,8 @@ class Host:
         if reset:
             self.simple(f"{label}:reset", "Reset")
         self.to_state("step", prefix=label)
+        if not reset:   # the reference also gives the outputs after one step (the cases' step mode)
+            self.get_f64(f"{label}:outputs1", self.outputs)
         for k in range(1, PROBE_STEPS):
             self.do_step(f"{label}:step", k * STEP)
         self.get_f64(f"{label}:outputs", self.outputs)

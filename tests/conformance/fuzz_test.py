@@ -81,7 +81,7 @@ def test_random_legal_sequences_all(fmus):
 
 def check_reload(infos, loads: int) -> list[str]:
     cases = [info.case(f"reload-{info.edition}-{info.name}", kind="reload", loads=loads) for info in infos]
-    results = runner.run(cases, workers=1)   # one at a time: the other child's memory is not this one's
+    results = runner.run(cases)   # VmRSS is per process: two children side by side do not disturb it
     failures = []
     for info, case in zip(infos, cases):
         r = results[case["id"]]

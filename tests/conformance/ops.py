@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import ctypes
 import gc
-import math
 import os
 import resource
 import shutil
 import tempfile
 import zipfile
-from ctypes import addressof, byref, c_bool, c_char, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import addressof, c_bool, c_char_p, c_double, c_int, c_size_t, c_void_p
 
 from tests.conformance.driver import FMI2, FMI3, STEP, Library, buf, f64, ptr, vr_array
 
@@ -241,6 +240,7 @@ def run_case(h, case, result):
     if not h.inst:
         return
     if kind == "fresh":   # the reference: a new instance in a new process, initialised and stepped
+        result["exports"] = sorted(h.lib.fns)
         h.probe(reset=False)
         h.lib.fns[h.p("FreeInstance")](h.inst)
         return

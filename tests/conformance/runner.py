@@ -14,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,8 +61,10 @@ class FMUInfo:
     starts: dict      # vr -> start value (float) of parameters and inputs
 
     def case(self, cid: str, **kw) -> dict:
+        # each case its own instance name, so that the guard's pool never hands one case's instance to another
         c = {"id": cid, "edition": self.edition, "dir": self.dir, "model": self.name, "token": self.token,
-             "vars": self.vars, "fmu": self.fmu, "name": "conf", "state": "instantiated", "ops": []}
+             "vars": self.vars, "fmu": self.fmu, "name": f"conf{zlib.crc32(cid.encode()):08x}",
+             "state": "instantiated", "ops": []}
         bad = BAD_PARAM.get(self.name)
         if bad:
             c["bad_param"] = [self.vr(bad[0]), bad[1]]

@@ -216,8 +216,9 @@ def probe_problems(result: dict, reference: list | None) -> list[str]:
     return []
 
 
-def value_problems(info, fn: str, state: str, result: dict) -> list[str]:
-    """A legal Real/Float64 get of parameters and inputs must read back what was set (or the start values)."""
+def value_problems(info, fn: str, state: str, result: dict, after_one_step: list | None = None) -> list[str]:
+    """A legal Real/Float64 get of parameters and inputs must read back what was set (or the start values);
+    in step mode and terminated (one step taken) the outputs must be a fresh process's after one step."""
     if state == "error" or typed(fn) != ("Get", real(info.edition)):
         return []
     call = next((c for c in result.get("calls", []) if c[0] == "call"), None)
@@ -229,7 +230,30 @@ def value_problems(info, fn: str, state: str, result: dict) -> list[str]:
     else:
         want = {vr: x for vr, x in info.vars["params"] + info.vars["inputs"]}
     wrong = []
+    n_out = len(info.vars["outputs"])
+    if state in ("step", "terminated") and after_one_step is not None and not same(call[2][-n_out:], after_one_step):
+        wrong.append(f"outputs {call[2][-n_out:][:3]}... after one step, a fresh process's {after_one_step[:3]}...")
     for vr, text in zip(vrs, call[2]):
         if vr in want and float(text) != want[vr]:
             wrong.append(f"{info.names[vr]} = {text}, set {want[vr]!r}")
     return [f"reads back wrong values: {', '.join(wrong)}"] if wrong else []
+
+
+def printf_safe(message: str) -> bool:
+    """An FMI 2.0 logger is printf-like (the message is its format): only ``%%`` may appear."""
+    i = 0
+    while i < len(message):
+        if message[i] == "%":
+            if message[i + 1:i + 2] != "%":
+                return False
+            i += 2
+        else:
+            i += 1
+    return True
+
+
+def log_problems(info, result) -> list[str]:
+    if info.edition != 2:
+        return []
+    bad = [m for _, _, m in result.get("log", []) if not printf_safe(m)]
+    return [f"logged a message that is not a safe printf format: {bad[0][:120]!r}"] if bad else []

@@ -14,7 +14,7 @@ import random
 import pytest
 
 from tests.conformance import runner, spec
-from tests.conformance.conftest import report
+from tests.conformance.conftest import AFTER_ONE_STEP, EXPORTS, report
 
 SEED = 19
 
@@ -58,7 +58,7 @@ def check(triples, reference) -> None:
         r = results[case["id"]]
         want = spec.expected(info, fn, state)
         problems = spec.check_calls(r, want) + spec.probe_problems(r, reference[(info.edition, info.name)]) + \
-            spec.value_problems(info, fn, state, r)
+            spec.value_problems(info, fn, state, r, AFTER_ONE_STEP.get((info.edition, info.name))) + spec.log_problems(info, r)
         string = next((c for c in r.get("calls", []) if c[0] == "call" and c[1] == "string"), None)
         if string and string[2] != spec.STRINGS[fn]:
             problems.append(f"returned {string[2]!r}, standard: {spec.STRINGS[fn]!r}")
@@ -85,3 +85,16 @@ def test_reference_is_a_real_run(reference):
     assert not missing, f"no fresh-process outputs for {missing}"
     flat = [k for k, v in reference.items() if all(float(x) == 0.0 for x in v)]
     assert not flat, f"outputs all zero after the probe's steps: {flat}"
+
+
+def test_exports(fmus, reference):
+    """FMI 2.0: a co-simulation binary exports every common and co-simulation function of fmi2Functions.h (the
+    Model Exchange ones are optional); FMI 3.0: every function of fmi3Functions.h (ours export all 76, the
+    unsupported ones answer fmi3Error, see the state tests)."""
+    missing = {}
+    for (ed, name) in fmus:
+        need = [f for f in spec.functions(ed) if not (ed == 2 and spec.short(f) in spec.ME2)]
+        lacking = sorted(set(need) - set(EXPORTS.get((ed, name), [])))
+        if lacking:
+            missing[f"{name} FMI {ed}.0"] = lacking
+    assert not missing, f"functions not exported: {missing}"
