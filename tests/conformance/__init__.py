@@ -24,8 +24,10 @@ Tests
 Tiers
   The default run (``pytest tests/conformance``) takes a seeded, stratified sample: every FMI function once
   per edition (FMU and state rotated), every adversarial class on one FMU per edition, the result checks on
-  all 18 FMUs, a 120-operation fuzz script and 30 reloads on one FMU per edition (about 35 s on 2 cores).
-  ``pytest -m slow tests/conformance`` runs everything: each function in each state on each FMU (about
-  5,500 cases), every adversarial class on all 18 FMUs, 500-operation scripts and 50 reloads on all 18.
+  all 18 FMUs, a 120-operation fuzz script and 20 reloads (and 20 from one folder, the control) on one FMU
+  per edition: about 40 s on 2 cores with today's crashes (each costs a new child), less without them.
+  ``pytest -m slow tests/conformance`` runs everything: each function in each state on each FMU (5,355
+  cases), every adversarial class on all 18 FMUs, 500-operation scripts and 50 reloads on all 18 (about
+  10 min with today's crashes).
   Seeds are fixed (``SEED`` in each test file), so a failure reproduces.
 """

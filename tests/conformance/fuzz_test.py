@@ -6,8 +6,10 @@
   another child, and the outputs must be equal.  All calls must return OK.  Peak RSS (VmHWM) may grow by at
   most :data:`PEAK_GROWTH_KB` from the end of the first tenth of the script to its end.
 * :func:`test_reloading_from_new_folders_does_not_grow`: load an FMU from a new folder again and again, as
-  ``fmpy.simulate_fmu`` does; the resident memory may grow by at most :data:`PER_LOAD_KB` per load (the
-  issue's target; the first :data:`WARMUP` loads are not counted).
+  ``fmpy.simulate_fmu`` does; the resident memory (VmRSS after each load) may grow by at most
+  :data:`PER_LOAD_KB` per load (the issue's target), as the median of the per-load increments (a leak shows
+  in every load; the allocator's occasional jump of a few hundred kB does not count) and as the total growth
+  with :data:`JUMP_SLACK_KB` for such jumps; the first :data:`WARMUP` loads are not counted.
 Fast tier: one FMU per edition (seeded choice), a short script; ``-m slow``: all 18, longer scripts.
 """
 from __future__ import annotations
@@ -23,7 +25,7 @@ SEED = 2026
 #: peak RSS growth allowed over a script, after its first tenth [kB]
 PEAK_GROWTH_KB = 4096
 #: resident memory growth allowed per load from a new folder [kB], and loads not counted at the start
-PER_LOAD_KB, WARMUP = 20.0, 5
+PER_LOAD_KB, WARMUP, JUMP_SLACK_KB = 20.0, 5, 2048
 
 
 def fuzz_case(info, seed: int, n_ops: int) -> dict:
@@ -80,10 +82,13 @@ def test_random_legal_sequences_all(fmus):
 
 
 def check_reload(infos, loads: int) -> list[str]:
-    cases = [info.case(f"reload-{info.edition}-{info.name}", kind="reload", loads=loads) for info in infos]
+    """Reload each FMU ``loads`` times from new folders, and (the control, which shows the measurement's own
+    noise) as many times from its one folder."""
+    cases = [info.case(f"reload-{info.edition}-{info.name}-{same}", kind="reload", loads=loads, same_folder=same)
+             for info in infos for same in (False, True)]
     results = runner.run(cases)   # VmRSS is per process: two children side by side do not disturb it
     failures = []
-    for info, case in zip(infos, cases):
+    for info, case in zip([i for i in infos for _ in (0, 1)], cases):
         r = results[case["id"]]
         problems = spec.check_calls(r, frozenset(), label="-")
         calls = r.get("calls", [])
@@ -94,25 +99,29 @@ def check_reload(infos, loads: int) -> list[str]:
             problems.append("a reloaded FMU gives other outputs than the first load")
         rss = r.get("rss_kb", [])
         if len(rss) > WARMUP + 1:
-            per = (rss[-1] - rss[WARMUP]) / (len(rss) - 1 - WARMUP)
-            print(f"{info.name} FMI {info.edition}.0: {per:+.1f} kB per load over {len(rss) - 1 - WARMUP} loads "
-                  f"(RSS {rss[WARMUP]} -> {rss[-1]} kB)")
-            if per > PER_LOAD_KB:
-                problems.append(f"{per:.0f} kB more resident memory per load from a new folder "
-                                f"(bound {PER_LOAD_KB:.0f} kB)")
+            n = len(rss) - 1 - WARMUP
+            steps = sorted(b - a for a, b in zip(rss[WARMUP:], rss[WARMUP + 1:]))
+            median, total = steps[n // 2], rss[-1] - rss[WARMUP]
+            print(f"{info.name} FMI {info.edition}.0{' (same folder)' if case['same_folder'] else ''}: "
+                  f"{total / n:+.1f} kB per load on average, median "
+                  f"{median:+d} kB, over {n} loads (RSS {rss[WARMUP]} -> {rss[-1]} kB)")
+            if median > PER_LOAD_KB or total > PER_LOAD_KB * n + JUMP_SLACK_KB:
+                problems.append(f"{total / n:.0f} kB more resident memory per load from a new folder, median "
+                                f"{median} kB (bound {PER_LOAD_KB:.0f} kB)")
         if problems:
-            failures.append(f"{info.name} FMI {info.edition}.0: " + "; ".join(problems))
+            failures.append(f"{info.name} FMI {info.edition}.0{' from its one folder' if case['same_folder'] else ''}"
+                            f": " + "; ".join(problems))
     return failures
 
 
 def test_reloading_from_new_folders_does_not_grow(fmus):
     rng = random.Random(SEED)
     infos = [fmus[(ed, rng.choice(runner.FMUS))] for ed in (2, 3)]
-    failures = check_reload(infos, 30)
-    assert not failures, report(failures, len(infos))
+    failures = check_reload(infos, 20)
+    assert not failures, report(failures, 2 * len(infos))
 
 
 @pytest.mark.slow
 def test_reloading_from_new_folders_does_not_grow_all(fmus):
     failures = check_reload(list(fmus.values()), 50)
-    assert not failures, report(failures, len(fmus))
+    assert not failures, report(failures, 2 * len(fmus))

@@ -386,9 +386,12 @@ def reload_memory(h, case, result):
     (extract, dlopen, instantiate, initialise, step, free, dlclose, delete the folder); VmRSS after each."""
     rss = []
     for k in range(case["loads"]):
-        folder = tempfile.mkdtemp(prefix="conf_reload_")
-        with zipfile.ZipFile(case["fmu"]) as z:
-            z.extractall(folder)
+        if case.get("same_folder"):   # the control: the same folder each time (the guard's pool reuses)
+            folder = case["dir"]
+        else:
+            folder = tempfile.mkdtemp(prefix="conf_reload_")
+            with zipfile.ZipFile(case["fmu"]) as z:
+                z.extractall(folder)
         lib = Library(folder, case["model"], case["edition"])
         one = dict(case, dir=folder)
         from tests.conformance.driver import Host
@@ -399,7 +402,8 @@ def reload_memory(h, case, result):
         lib.fns[g.p("FreeInstance")](g.inst)
         h.calls.extend(c for c in g.calls if c[1] not in ("OK",) or c[0].startswith("outputs"))
         lib.close()
-        shutil.rmtree(folder, ignore_errors=True)
+        if not case.get("same_folder"):
+            shutil.rmtree(folder, ignore_errors=True)
         del g, lib
         gc.collect()
         rss.append(rss_kb())
