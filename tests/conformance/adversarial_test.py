@@ -98,7 +98,6 @@ def classes(info) -> dict[str, list[tuple[dict, object]]]:
                         ("step", "Terminate"), ("step", "Reset"), ("instantiated", "EnterInitializationMode"),
                         ("step", "SetDebugLogging")]]
     if ed == 2:
-        out["NULL allowed"] += []
         out["NULL not allowed"] += [
             (info.case(f"2-{info.name}-nofunctions", kind="instantiate", inst={"functions": False}),
              lambda r: [r["crash"]] if "crash" in r else []),

@@ -125,8 +125,12 @@ class Player:
         elif name == "get_state":
             old = self.states[arg]
             s = old[0] if old else c_void_p()
-            h.call("fz:get_state", self.fn("GetFMUstate", "GetFMUState"), h.inst, addressof(s))
-            self.states[arg] = (s, self.history, h.time)
+            ok = h.call("fz:get_state", self.fn("GetFMUstate", "GetFMUState"), h.inst, addressof(s)) == "OK"
+            self.states[arg] = (s, self.history, h.time) if ok else None   # the failure is reported
+        elif name in ("set_state", "free_state", "serialize") and self.states[arg] is None:
+            return                                                          # a failed get: nothing to use
+        elif name == "deserialize" and self.bytes[arg] is None:
+            return
         elif name == "set_state":
             s, hist, t = self.states[arg]
             h.call("fz:set_state", self.fn("SetFMUstate", "SetFMUState"), h.inst, s)
@@ -140,9 +144,9 @@ class Player:
             n = c_size_t()
             h.call("fz:size", self.fn("SerializedFMUstateSize", "SerializedFMUStateSize"), h.inst, s, addressof(n))
             data = buf(max(n.value, 1))
-            h.call("fz:serialize", self.fn("SerializeFMUstate", "SerializeFMUState"), h.inst, s, addressof(data),
-                   n.value)
-            self.bytes[arg] = (data, n.value, hist, t)
+            ok = h.call("fz:serialize", self.fn("SerializeFMUstate", "SerializeFMUState"), h.inst, s,
+                        addressof(data), n.value) == "OK"
+            self.bytes[arg] = (data, n.value, hist, t) if ok else None
         elif name == "deserialize":
             if self.states[arg]:
                 self.op("free_state", arg)

@@ -146,18 +146,26 @@ def invoke(h, op):
                       values=lambda: [bool(s.value)])
     if short in ("SetFMUstate", "SetFMUState"):
         s = take_state(h)
+        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+            return
         return h.call(label, fn, inst, None if variant == "null_values" else s)
     if short in ("FreeFMUstate", "FreeFMUState"):
         s = take_state(h)
+        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+            return
         return h.call(label, fn, inst, None if variant == "null_values" else addressof(s),
                       values=lambda: [s.value is None])
     if short == "SerializedFMUstateSize":
         s = take_state(h)
+        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+            return
         n = c_size_t()
         return h.call(label, fn, inst, s, None if variant == "null_values" else addressof(n),
                       values=lambda: [n.value > 0])
     if short in ("SerializeFMUstate", "SerializeFMUState"):
         s = take_state(h)
+        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+            return
         n = c_size_t()
         h.call("pre:size", h.p("SerializedFMUstateSize" if h.ed == 2 else "SerializedFMUStateSize"), h.inst, s,
                addressof(n))
@@ -166,7 +174,11 @@ def invoke(h, op):
         return h.call(label, fn, inst, s, addressof(data), size)
     if short in ("DeSerializeFMUstate", "DeserializeFMUState"):
         s = take_state(h)
+        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+            return
         data, size = serialize(h, s)
+        if h.calls[-1][1] != "OK":
+            return
         if variant == "garbage":
             data = buf(size)
             ctypes.memmove(data, b"\x80\x04%s%s%n" * (size // 8 + 1), size)
