@@ -16,7 +16,8 @@ Tests
                         where allowed and where not; unknown value references; zero-length and wrong-length
                         arrays; typed calls on Float64 variables; FreeFMUstate twice, GetFMUstate in place;
   ``results_test``      successful calls give the right results: outputs in initialisation mode, parameters
-                        read back, a restored state keeps its own parameters, fresh-process outputs;
+                        read back, a state round trip (the control) and one across a reset with other
+                        parameters (the state keeps its own);
   ``fuzz_test``         seeded random legal call sequences replayed in a fresh process, peak RSS bounded,
                         and resident memory per reload from a new folder.
   After every case the instance is reset, initialised and stepped; its outputs must equal a fresh process's.
