@@ -68,6 +68,8 @@ def generic_args(h, sig: str, variant: str):
 
 
 def take_state(h, label="pre:get_state"):
+    """A state of the instance (``s.value`` is None if that failed: the caller stops there, the failed
+    pre-call says why, rather than passing a NULL state on)."""
     s = c_void_p()
     h.call(label, h.p("GetFMUstate" if h.ed == 2 else "GetFMUState"), h.inst, addressof(s))
     h.keep.append(s)
@@ -146,25 +148,25 @@ def invoke(h, op):
                       values=lambda: [bool(s.value)])
     if short in ("SetFMUstate", "SetFMUState"):
         s = take_state(h)
-        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+        if not s.value:
             return
         return h.call(label, fn, inst, None if variant == "null_values" else s)
     if short in ("FreeFMUstate", "FreeFMUState"):
         s = take_state(h)
-        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+        if not s.value:
             return
         return h.call(label, fn, inst, None if variant == "null_values" else addressof(s),
                       values=lambda: [s.value is None])
-    if short == "SerializedFMUstateSize":
+    if short in ("SerializedFMUstateSize", "SerializedFMUStateSize"):
         s = take_state(h)
-        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+        if not s.value:
             return
         n = c_size_t()
         return h.call(label, fn, inst, s, None if variant == "null_values" else addressof(n),
                       values=lambda: [n.value > 0])
     if short in ("SerializeFMUstate", "SerializeFMUState"):
         s = take_state(h)
-        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+        if not s.value:
             return
         n = c_size_t()
         h.call("pre:size", h.p("SerializedFMUstateSize" if h.ed == 2 else "SerializedFMUStateSize"), h.inst, s,
@@ -174,7 +176,7 @@ def invoke(h, op):
         return h.call(label, fn, inst, s, addressof(data), size)
     if short in ("DeSerializeFMUstate", "DeserializeFMUState"):
         s = take_state(h)
-        if not s.value:   # the state to work on could not be taken: the pre-call's failure says why
+        if not s.value:
             return
         data, size = serialize(h, s)
         if h.calls[-1][1] != "OK":
