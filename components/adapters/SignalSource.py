@@ -3,10 +3,16 @@ from .base import HydroSlave as Fmi2Slave, Var
 from ..sources import DEFAULTS, SPECS, from_parameters, rate_from_parameters
 
 
+def _signal_and_rate(params):
+    """The physics of the FMU: its signal ``y(t)`` and rate ``dy/dt(t)`` (the attribute ``rate`` is the
+    parameter of that name, the ramp slope)."""
+    return from_parameters(params), rate_from_parameters(params)
+
+
 class SignalSource(Fmi2Slave):
     description = "Signal source: constant, step, ramp, sine or step-or-sine; output y(t) at the end of each step"
     PARAMETERS = SPECS
-    PHYSICS = staticmethod(from_parameters)
+    PHYSICS = staticmethod(_signal_and_rate)
     OUTPUTS = (Var("y", "", "signal value"),
                Var("dy_dt", "", "rate of y from the right (unit of y per second; 0 on steps), for a receiver's "
                                 "rate input"))
@@ -16,12 +22,12 @@ class SignalSource(Fmi2Slave):
         return dict(DEFAULTS)
 
     def build(self, params):
-        self.physics = from_parameters(params)
-        self.rate = rate_from_parameters(params)
-        self.y, self.dy_dt = self.physics(self.fmu_time), self.rate(self.fmu_time)
+        self.physics = _signal_and_rate(params)
+        self._publish(self.fmu_time)
 
-    def restore_internal(self, state):
-        self.rate = rate_from_parameters(self.parameter_set())
+    def _publish(self, t):
+        signal, rate = self.physics
+        self.y, self.dy_dt = signal(t), rate(t)
 
     def advance(self, t, h):
-        self.y, self.dy_dt = self.physics(t + h), self.rate(t + h)
+        self._publish(t + h)

@@ -15,7 +15,12 @@ or in ``build_fmus.py``:
 * outputs are ``initial="calculated"`` and ModelStructure lists them with
   their true dependencies (none: outputs are computed at the end of each step) and InitialUnknowns;
 * get/set FMU state includes the physics state that is not a registered
-  variable (integrator and controller memory), restored exactly;
+  variable (integrator and controller memory), restored exactly; restoring a state rebuilds the physics
+  object from the state's parameter values, so a state carries everything that shapes the next step;
+* outputs read in initialisation mode are those the FMU will hold right after
+  ``exitInitializationMode`` given the parameters and inputs set so far (the physics is built
+  provisionally from them; a host that copies outputs to inputs before the FMUs leave initialisation,
+  as FMPy's container does, sees the true start values);
 * bad parameters are refused at initialisation, NaN/Inf inputs at doStep, each
   with an error log message naming the variable, the value and the unit; with the
   guard layer in front (components/native/fmi2_guard.c, fmi3_guard.c) the call then returns
@@ -149,6 +154,11 @@ class HydroSlave(_RuntimeSlave):
                                                  variability=Variability.continuous,
                                                  initial=Initial.calculated, description=var.description))
         self.physics = None
+        #: between enterInitializationMode and exitInitializationMode: the physics, if any, is provisional
+        self._in_init = False
+        #: in initialisation mode, a parameter or input was set since the outputs were last computed
+        self._init_outputs_stale = True
+        self._quiet = False
         # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
         # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
         self.guarded = GUARDED
@@ -227,8 +237,10 @@ class HydroSlave(_RuntimeSlave):
         return ParameterSet(self.PARAMETERS, values, owner=self.instance_name)
 
     def fail(self, message: str) -> None:
-        """Log an error message for the host and raise (the FMI call then fails)."""
-        self.log(message, Status.error)
+        """Log an error message for the host and raise (the FMI call then fails; while the outputs are
+        computed provisionally in initialisation mode, only raise)."""
+        if not self._quiet:
+            self.log(message, Status.error)
         raise FMUInputError(message)
 
     def _check_finite(self, variables: tuple[Var, ...], what: str) -> None:
@@ -258,16 +270,46 @@ class HydroSlave(_RuntimeSlave):
         self.fail(f"{self.instance_name}: numerical failure at t = {self.fmu_time:.9g} s: "
                   f"{type(exc).__name__}: {exc}")
 
-    def exit_initialization_mode(self):
+    def _build_checked(self) -> None:
+        """``build`` from the current parameters, validated, with numerical trouble raised as
+        :class:`FMUInputError` (logged)."""
         try:
-            try:
-                with np.errstate(all="raise"), warnings.catch_warnings():
-                    warnings.simplefilter("error")
-                    self.build(self.parameter_set())
-            except ParameterError as exc:
-                self.fail(f"{self.instance_name}: {exc}")
-            except (ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
-                self._numerical_failure(exc)
+            with np.errstate(all="raise"), warnings.catch_warnings():
+                warnings.simplefilter("error")
+                self.build(self.parameter_set())
+        except ParameterError as exc:
+            self.fail(f"{self.instance_name}: {exc}")
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
+            self._numerical_failure(exc)
+
+    def enter_initialization_mode(self):
+        self._in_init = True
+        self._init_outputs_stale = True
+
+    def _initial_outputs(self) -> None:
+        """Initialisation mode: compute the outputs that ``exit_initialization_mode`` will give, from the
+        parameters and inputs set so far, without reporting anything: a bad parameter or a non-finite
+        value leaves the outputs at their start values, and the error is reported at exit as always."""
+        self._init_outputs_stale = False
+        names = [v.name for v in self.OUTPUTS]
+        before = [getattr(self, n) for n in names]
+        self._quiet = True                      # no error message before the exit
+        try:
+            self._build_checked()
+            ok = all(math.isfinite(getattr(self, n)) for n in names)
+        except FMUInputError:
+            ok = False
+        finally:
+            self._quiet = False
+        if not ok:
+            for n, v in zip(names, before):
+                setattr(self, n, v)
+        self.physics = None              # provisional: exit_initialization_mode builds it afresh
+
+    def exit_initialization_mode(self):
+        self._in_init = False
+        try:
+            self._build_checked()
             self._check_finite(self.INPUTS, "input")
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
@@ -308,6 +350,8 @@ class HydroSlave(_RuntimeSlave):
         return names
 
     def get_real(self, vrs):
+        if self._in_init and self._init_outputs_stale:
+            self._initial_outputs()
         names = self._names()
         return [getattr(self, names[vr]) for vr in vrs]
 
@@ -315,6 +359,7 @@ class HydroSlave(_RuntimeSlave):
         names = self._names()
         for vr, value in zip(vrs, values):
             setattr(self, names[vr], value)
+        self._init_outputs_stale = True
 
     # FMI 3.0 names of the same calls (pythonfmu3 calls these)
     get_float64 = get_real
@@ -324,13 +369,17 @@ class HydroSlave(_RuntimeSlave):
     def _get_fmu_state(self) -> dict[str, Any]:
         state = {var.name: var.getter() for var in self.vars.values()}
         state["__time__"] = self.fmu_time
-        state["__internal__"] = self.internal_state()
+        # before exitInitializationMode there is no physics state yet (None): the parameters and inputs
+        # of the state are what the exit builds it from
+        state["__internal__"] = None if (self.physics is None or self._in_init) else self.internal_state()
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        """Restore a state from :meth:`_get_fmu_state`; a state of another FMU (or another build with other
-        variables) is refused with an error message, not half-applied (and never an exception through
-        pythonfmu, which would make the call fatal)."""
+        """Restore a state from :meth:`_get_fmu_state`: its variables, then the physics object rebuilt from
+        its parameter values (the instance may have been initialised with others, or reset since), then
+        the physics memory.  A state of another FMU (or another build with other variables) is refused with
+        an error message, not half-applied (and never an exception through pythonfmu, which would make the
+        call fatal)."""
         try:
             by_name = {v.name: v for v in self.vars.values()}
             if not isinstance(state, dict) or not set(by_name) <= set(state) or "__internal__" not in state:
@@ -341,10 +390,27 @@ class HydroSlave(_RuntimeSlave):
                 if var is not None and var.setter is not None:
                     var.setter(value)
             self.fmu_time = state.get("__time__", self.fmu_time)
-            if self.physics is None and self.PHYSICS is not None:   # restored before initialisation
-                self.physics = self.PHYSICS(self.parameter_set())
+            internal = state["__internal__"]
+            self._init_outputs_stale = True
+            if self.PHYSICS is None:
+                return
+            if internal is None:           # a state from before exitInitializationMode
+                if self.physics is not None and not self._in_init:
+                    self._build_checked()      # into a running instance: as its exit would have left it
+                else:
+                    self.physics = None
+                return
             try:
-                self.restore_internal(state.get("__internal__", []))
+                params = self.parameter_set()
+                with np.errstate(all="raise"), warnings.catch_warnings():
+                    warnings.simplefilter("error")
+                    self.physics = self.PHYSICS(params)
+            except (ParameterError, ArithmeticError, ValueError, np.linalg.LinAlgError, Warning) as exc:
+                self.physics = None
+                self.fail(f"{self.instance_name}: the FMU state to restore has parameters this "
+                          f"{type(self).__name__} FMU refuses: {exc}")
+            try:
+                self.restore_internal(internal)
             except (TypeError, ValueError, IndexError, KeyError) as exc:
                 self.fail(f"{self.instance_name}: the FMU state to restore does not fit this "
                           f"{type(self).__name__} FMU ({type(exc).__name__}: {exc})")
