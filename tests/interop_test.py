@@ -157,9 +157,13 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
     assert x_v == pytest.approx(ref["x_v"][-1], rel=1e-12) and q == pytest.approx(ref["Q_L"][-1], rel=1e-12)
 
 
-@pytest.mark.parametrize("name, over", [CASES[0], CASES[3]])
+@pytest.mark.parametrize("name, over", [CASES[0], CASES[3], ("velocity_step", dict(stop_time=0.3)),
+                                        ("force_p_control", dict(stop_time=0.06, Kp=2.7e-3))],
+                         ids=["velocity_open_loop", "force_p_control", "velocity_step_at_t0", "force_p_control_at_t0"])
 def test_container_fmu_runs_in_fmpy(fmu_dir, tmp_path, name, over):
-    """One FMU holding the whole (closed-loop) scenario, run by `fmpy simulate`, validated, same result."""
+    """One FMU holding the whole (closed-loop) scenario, run by `fmpy simulate`, validated, same result; with
+    the reference step at t = 0 too: FMPy's container copies the outputs to the inputs before the FMUs leave
+    initialisation, where they report their start values (velocity_step was 10.2 % off when they reported 0)."""
     import fmpy
     from fmpy.validation import validate_fmu
 
