@@ -15,7 +15,9 @@ linearised supply::
 ``tau`` is the time since the start of the receiving FMU's step.  A valve's
 port also carries ``t_Q``, the time its flow was evaluated; a receiver stepping
 after it (Gauss-Seidel, valve first) reads the flow at that time and so gets
-the valve's response to the same step's command (:func:`evaluation_offset`).  This is the
+the valve's response to the same step's command (:func:`evaluation_offset`).  A translational load's port
+carries ``t_F`` in the same way, the time its force was evaluated (its external force ramped to the end of
+its step): a receiver stepping in the same Jacobi sweep then reads the force ramp without a step's delay.  This is the
 "valve passes its flow-pressure slope" coupling of the coupling study (stable
 at every step size tried), generalised to the loads; for a linear load it is
 exact.  A master that connects only the values (slopes left at their start
@@ -122,11 +124,17 @@ class TranslationalLoadPort:
     y_lin: float = 0.0      #: position at which ``force`` was evaluated [m]
     v_lin: float = 0.0      #: velocity at which ``force`` was evaluated [m/s]
     dforce_dt: float = 0.0  #: rate of the force at fixed motion (an external force ramping) [N/s]
+    #: when ``force`` was evaluated, from the start of the receiver's step [s] (``t_F``, as ``t_Q`` of a
+    #: flow port: a load that steps before its receiver evaluates at the end of the step)
+    tau_lin: float = 0.0
 
     def force_at(self, y: float, v: float, tau: float = 0.0) -> float:
-        """Load force without the inertial term ``m*a``, ``tau`` from the start of the receiver's step."""
+        """Load force without the inertial term ``m*a``, ``tau`` from the start of the receiver's step::
+
+            F = F_lin + k (y - y_lin) + b (v - v_lin) + dF/dt (tau - tau_lin)
+        """
         return (self.force + self.stiffness * (y - self.y_lin) + self.damping * (v - self.v_lin)
-                + self.dforce_dt * tau)
+                + self.dforce_dt * (tau - self.tau_lin))
 
 
 @dataclass

@@ -58,9 +58,14 @@ class TranslationalLoad:
         """Load force on the piston [N], positive opposing extension."""
         return self.k * (y - self.y0) + self.b * v + f_ext
 
-    def port(self, y: float, v: float, f_ext: float = 0.0, df_ext_dt: float = 0.0) -> TranslationalLoadPort:
-        """Linearised reaction at ``(y, v)``; ``df_ext_dt`` ramps the external force over the receiver's step."""
-        return TranslationalLoadPort(self.force(y, v, f_ext), self.k, self.b, self.m, y, v, df_ext_dt)
+    def port(self, y: float, v: float, f_ext: float = 0.0, df_ext_dt: float = 0.0,
+             ahead: float = 0.0) -> TranslationalLoadPort:
+        """Linearised reaction at ``(y, v)``; ``df_ext_dt`` ramps the external force over the receiver's step.
+        ``ahead`` [s]: the force is evaluated that long after the time of ``f_ext``, the external force
+        ramped on to it, ``F_ext + dF_ext/dt * ahead`` (the motion stays at ``(y, v)``: the receiver
+        corrects for it with the stiffness and damping)."""
+        return TranslationalLoadPort(self.force(y, v, f_ext + df_ext_dt * ahead), self.k, self.b, self.m, y, v,
+                                     df_ext_dt)
 
 
 class RotationalLoad:

@@ -21,6 +21,8 @@ class ComponentSpec:
     name: str                      #: instance name, e.g. "valve"
     fmu: str                       #: FMU name, e.g. "ProportionalValve" (file fmus/<fmu>.fmu)
     parameters: dict[str, float] = field(default_factory=dict)  #: overrides of the FMU's start values
+    #: the FMU file in an SSP package as its SSD names it (``resources/...fmu``; empty: not read from one)
+    source: str = ""
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """Read and write the system structure in the SSP 1.0 standard (SystemStructure.ssd).
 
 Components are ``ssd:Component`` elements whose ``source`` is
-``resources/<FMU>.fmu``; their parameter values are inline
+``resources/<FMU>.fmu`` (an export: ``resources/<instance>_<FMU>.fmu``, one file name per component,
+see :func:`fmu_name`); their parameter values are inline
 ``ssd:ParameterBindings`` (``ssv:ParameterSet``); connections are
 ``ssd:Connection`` elements.  The files validate against the SSP schema that
 FMPy ships (:func:`validate`).
@@ -39,19 +40,34 @@ def read_ssd(path: Path | str) -> SystemStructure:
     components = []
     for comp in system.findall("ssd:Elements/ssd:Component", NS):
         source = comp.get("source", "")
-        fmu = Path(source).stem
+        fmu = fmu_name(comp.get("name", ""), source)
         params: dict[str, float] = {}
         for p in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
                               "ssv:ParameterSet/ssv:Parameters/ssv:Parameter", NS):
             real = p.find("ssv:Real", NS)
             if real is not None:
                 params[p.get("name")] = float(real.get("value"))
-        components.append(ComponentSpec(comp.get("name"), fmu, params))
+        components.append(ComponentSpec(comp.get("name"), fmu, params, source))
     connections = [Connection(f"{c.get('startElement')}.{c.get('startConnector')}",
                               f"{c.get('endElement')}.{c.get('endConnector')}")
                    for c in system.findall("ssd:Connections/ssd:Connection", NS)]
     desc = system.get("description", "")
     return SystemStructure(root.get("name", path.stem), components, connections, desc)
+
+
+def export_source(instance: str, fmu: str) -> str:
+    """Where an exported package keeps the FMU file of component ``instance``: ``resources/<instance>_<FMU>.fmu``,
+    a file name of its own (an importer that extracts every FMU by its file name into one folder must not
+    overwrite one component's copy with another's, e.g. two SignalSources)."""
+    return f"resources/{instance}_{fmu}.fmu"
+
+
+def fmu_name(instance: str, source: str) -> str:
+    """The FMU of a component from its ``source``: the file name without ``.fmu``, and without the
+    ``<instance>_`` prefix of an exported package's file (:func:`export_source`)."""
+    stem = Path(source).stem
+    prefix = f"{instance}_"
+    return stem[len(prefix):] if instance and stem.startswith(prefix) and len(stem) > len(prefix) else stem
 
 
 #: name of the one parameter set that every binding of an exported system belongs to

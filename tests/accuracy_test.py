@@ -152,3 +152,42 @@ def test_force_system_follows_the_transient_at_large_steps(fmu_dir):
         errors[h] = max(float(np.max(np.abs(r[c] - ref[c])) / np.ptp(ref[c])) for c in ("cylinder.F", "cylinder.y"))
     assert errors[2e-3] < 1e-3 and errors[5e-3] < 4e-3, errors
     assert 4.0 < errors[5e-3] / errors[2e-3] < 9.0, errors
+
+
+#: one Jacobi group (how libcosim, FMPy's SSP runner and FMPy's container step the FMUs), against the same
+#: monolithic run: max error / range of the headline signals per scenario (docs/jacobi-hosts.md has the
+#: measured figures and where the rest of the error comes from). cavitation_overrunning_load had 2.7e-2 while
+#: the load's force reached the cylinder one step late under Jacobi (now the load evaluates it at the end of its
+#: step with its time t_F, as a valve does its flow with t_Q); velocity_step keeps a one-plant-step delay
+#: between controller and servovalve (4.8e-3, within the 1e-2 promised)
+JACOBI_BOUNDS = {
+    "cavitation_overrunning_load": 2e-3,
+    "force_p_control": 2e-3,
+    "force_sine": 1e-4,
+    "force_step": 1e-3,
+    "position_pid": 1e-3,
+    "position_sine": 1e-4,
+    "position_step": 1e-3,
+    "velocity_open_loop": 1e-4,
+    "velocity_step": 7e-3,
+}
+#: the default tier: the scenario that was off and the one with the largest figure (shortened); every
+#: scenario at full length in the slow tier (libcosim too: tests/interop_test.py)
+JACOBI_FAST = [("cavitation_overrunning_load", {}), ("velocity_step", dict(stop_time=0.3))]
+
+
+def test_every_scenario_has_a_jacobi_bound():
+    assert set(JACOBI_BOUNDS) == set(ALL)
+
+
+@pytest.mark.parametrize("name, over", JACOBI_FAST, ids=[n for n, _ in JACOBI_FAST])
+def test_one_jacobi_group_within_its_bound(fmu_dir, name, over):
+    errs = max_rel_errors(name, dict(over, order="jacobi"), fmu_dir, ref_overrides=over)
+    assert max(errs.values()) <= JACOBI_BOUNDS[name], errs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALL)
+def test_every_scenario_in_one_jacobi_group_within_its_bound(fmu_dir, name):
+    errs = max_rel_errors(name, dict(order="jacobi"), fmu_dir, ref_overrides={})
+    assert max(errs.values()) <= JACOBI_BOUNDS[name], errs

@@ -158,12 +158,13 @@ def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi):
 
 
 @pytest.mark.parametrize("name, over", [CASES[0], CASES[3], ("velocity_step", dict(stop_time=0.3)),
-                                        ("force_p_control", dict(stop_time=0.06, Kp=2.7e-3))],
-                         ids=["velocity_open_loop", "force_p_control", "velocity_step_at_t0", "force_p_control_at_t0"])
+                                        ("cavitation_overrunning_load", {})],
+                         ids=["velocity_open_loop", "force_p_control", "velocity_step_at_t0", "two_signal_sources"])
 def test_container_fmu_runs_in_fmpy(fmu_dir, tmp_path, name, over):
     """One FMU holding the whole (closed-loop) scenario, run by `fmpy simulate`, validated, same result; with
     the reference step at t = 0 too: FMPy's container copies the outputs to the inputs before the FMUs leave
-    initialisation, where they report their start values (velocity_step was 10.2 % off when they reported 0)."""
+    initialisation, where they report their start values (velocity_step was 10.2 % off when they reported 0);
+    and with two SignalSources, each nested under a file name of its own (it was refused)."""
     import fmpy
     from fmpy.validation import validate_fmu
 
@@ -264,3 +265,88 @@ def test_export_records_extra_outputs_and_sends_signal_rates(fmu_dir, tmp_path):
     assert np.all(np.isfinite(got["valve.v_s"])) and np.ptp(got["valve.v_s"]) > 0
     f = np.interp(ours.time, got["time"], got["cylinder.F"])
     assert np.max(np.abs(f - ours["cylinder.F"])) < 0.02 * np.ptp(ours["cylinder.F"])
+
+
+def _flattened(ssp: Path, out: Path) -> Path:
+    """``ssp`` as an importer sees it that extracts every FMU by its file name into one folder: each FMU
+    moved to ``resources/<file name>`` (a later one with the same name replaces an earlier one), the SSD's
+    sources pointing there."""
+    import re
+
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(out, "w") as zout:
+        files = {}
+        for n in zin.namelist():
+            if n.endswith(".fmu"):
+                files[f"resources/{Path(n).name}"] = zin.read(n)
+        ssd = re.sub(r'source="resources/([^"]*/)?([^"/]+\.fmu)"', r'source="resources/\2"',
+                     zin.read("SystemStructure.ssd").decode())
+        zout.writestr("SystemStructure.ssd", ssd)
+        for n, data in files.items():
+            zout.writestr(n, data)
+    return out
+
+
+def test_every_fmu_file_in_an_export_has_a_name_and_guid_of_its_own(fmu_dir, tmp_path):
+    """The cavitation export holds two SignalSources: their files have names of their own (an importer
+    that extracts by file name into one folder keeps both) and GUIDs of their own (libcosim keeps one
+    extraction per GUID); the SSD names them, and reading it back gives each component its FMU."""
+    import re
+
+    from scenarios.tools.interop import _read_ssd_from_ssp
+
+    ssp = export_ssp("cavitation_overrunning_load", tmp_path, {}, fmu_dir)
+    with zipfile.ZipFile(ssp) as z:
+        fmus = [n for n in z.namelist() if n.endswith(".fmu")]
+        guids = [re.search(r'\sguid="([^"]+)"', zipfile.ZipFile(z.open(n)).read("modelDescription.xml").decode())
+                 .group(1) for n in fmus]
+    names = [Path(n).name for n in fmus]
+    assert len(set(names)) == len(names) == 5 and len(set(guids)) == 5, (names, guids)
+    structure = _read_ssd_from_ssp(ssp)
+    assert sorted(c.source for c in structure.components) == sorted(fmus)
+    assert sorted(c.fmu for c in structure.components) == sorted(
+        ["ProportionalValve", "Cylinder", "TranslationalLoad", "SignalSource", "SignalSource"])
+
+
+def test_an_importer_that_extracts_by_file_name_runs_the_export(fmu_dir, tmp_path):
+    """FMPy's SSP runner, applying no bindings (the FMU copies' own start values), on the export flattened
+    as such an importer extracts it: our result (it drove the valve with a -20 kV ramp, the load's force
+    source in place of the command's)."""
+    name = "cavitation_overrunning_load"
+    rs, r = ours(name, {}, fmu_dir)
+    e = rs.experiment
+    flat = _flattened(export_ssp(name, tmp_path, {}, fmu_dir), tmp_path / "flat.ssp")
+    theirs = run_fmpy_ssp(flat, e.step_size, e.stop_time, e.headline, bindings=False)
+    errs = compare(r.signals, theirs, e.headline)
+    assert max(errs.values()) < 0.01, errs
+
+
+def test_libcosim_runs_the_cavitation_export_within_its_jacobi_bound(fmu_dir, tmp_path):
+    """libcosim (one Jacobi group) on the scenario every Jacobi host had 2.7 % off: within the bound of our
+    own Jacobi order (tests/accuracy_test.py) of our run, and equal to our Jacobi order to 1e-6 of range."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    from .accuracy_test import JACOBI_BOUNDS
+
+    name = "cavitation_overrunning_load"
+    rs, r = ours(name, {}, fmu_dir)
+    _, jacobi = ours(name, {"order": "jacobi"}, fmu_dir)
+    e = rs.experiment
+    theirs = run_libcosim(export_ssp(name, tmp_path, {}, fmu_dir), e.step_size, e.stop_time, e.headline)
+    assert theirs["time"][-1] == pytest.approx(e.stop_time)        # the last step is recorded
+    assert max(compare(r.signals, theirs, e.headline).values()) <= JACOBI_BOUNDS[name]
+    assert max(compare(jacobi.signals, theirs, e.headline).values()) < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(__import__("scenarios.catalogue", fromlist=["x"]).scenario_names()))
+def test_every_scenario_in_libcosim_within_its_jacobi_bound(fmu_dir, tmp_path, name):
+    """Every scenario exported and run in libcosim: its headline signals (held controller outputs left out,
+    libcosim records them as 0 at t = 0) within the scenario's Jacobi bound of our run."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
+    from .accuracy_test import JACOBI_BOUNDS
+
+    rs, r = ours(name, {}, fmu_dir)
+    e = rs.experiment
+    columns = [c for c in e.headline if not c.startswith("controller.")]
+    theirs = run_libcosim(export_ssp(name, tmp_path, {}, fmu_dir), e.step_size, e.stop_time, columns)
+    errs = compare(r.signals, theirs, columns)
+    assert max(errs.values()) <= JACOBI_BOUNDS[name], errs

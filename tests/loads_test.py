@@ -55,3 +55,20 @@ def test_translational_port_reports_its_impedance():
     port = trans().port(1.1e-3, 0.02)
     assert port.force == pytest.approx(645.0 + 2.0, rel=1e-12)
     assert (port.stiffness, port.damping, port.mass) == (6.45e6, 100.0, 2.0)
+
+
+def test_translational_port_evaluated_ahead_ramps_the_external_force():
+    """port(..., ahead=h): F = k (y - y0) + b v + F_ext + dF_ext/dt h (k = 1e4 N/m, b = 100 N.s/m, y = 2 mm,
+    v = 0.1 m/s, F_ext = -3000 N ramping at -1e7 N/s, h = 1e-4 s: 20 + 10 - 3000 - 1000 = -3970 N); read with
+    its time offset tau_lin = h the receiver sees at every tau the force of the port taken at the step start."""
+    from components.interfaces import TranslationalLoadPort
+
+    load = TranslationalLoad(translational_defaults(stiffness=1e4, damping=100.0, mass=0.0, spring_origin=0.0))
+    now = load.port(2e-3, 0.1, -3000.0, -1e7)
+    ahead = load.port(2e-3, 0.1, -3000.0, -1e7, ahead=1e-4)
+    assert ahead.force == pytest.approx(-3970.0, rel=1e-12) and ahead.dforce_dt == -1e7
+    later = TranslationalLoadPort(ahead.force, ahead.stiffness, ahead.damping, ahead.mass, ahead.y_lin,
+                                  ahead.v_lin, ahead.dforce_dt, tau_lin=1e-4)
+    for tau in (0.0, 3e-5, 1e-4):
+        assert later.force_at(2.5e-3, 0.2, tau) == pytest.approx(now.force_at(2.5e-3, 0.2, tau), rel=1e-12)
+        assert now.force_at(2.5e-3, 0.2, tau) == pytest.approx(25.0 + 20.0 - 3000.0 - 1e7 * tau, rel=1e-12)

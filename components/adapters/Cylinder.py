@@ -32,6 +32,8 @@ class Cylinder(Fmi2Slave):
         Var("y_lin", "m", "position at which F_load was evaluated"),
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
         Var("dF_dt", "N/s", "rate of F_load at fixed motion over the step (0: held)"),
+        Var("t_F", "s", "time at which F_load was evaluated (not connected, or at most the step start: at the "
+                        "step start)"),
     )
     OUTPUTS = (
         Var("p_A", "Pa", "chamber-A pressure (gauge)"),
@@ -51,27 +53,27 @@ class Cylinder(Fmi2Slave):
         self.x = self.physics.initial_state()
         self._publish()
 
-    def _publish(self, h: float = 0.0, tau_q: float = 0.0):
+    def _publish(self, h: float = 0.0, tau_q: float = 0.0, tau_f: float = 0.0):
         pa, pb = (float(c) for c in self.physics.pressures(self.x))
         y, v = float(self.x[2]), float(self.x[3])
         self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
         self.V_cav_A, self.V_cav_B = self.physics.cavity_volumes(self.x)
         self.F = self.physics.actuator_force(self.x)
-        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q))
+        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q, tau_f))
 
-    def _ports(self, tau_q: float = 0.0):
+    def _ports(self, tau_q: float = 0.0, tau_f: float = 0.0):
         qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
         qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
         load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin,
-                                     self.dF_dt)
+                                     self.dF_dt, tau_f)
         return qa, qb, load
 
     def advance(self, t, h):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
-        tau_q = evaluation_offset(self.t_Q, t, h)
-        self.x = self.physics.step(self.x, h, *self._ports(tau_q))
-        self._publish(h, tau_q)
+        tau_q, tau_f = evaluation_offset(self.t_Q, t, h), evaluation_offset(self.t_F, t, h)
+        self.x = self.physics.step(self.x, h, *self._ports(tau_q, tau_f))
+        self._publish(h, tau_q, tau_f)
 
     def internal_state(self):
         return [float(c) for c in self.x]

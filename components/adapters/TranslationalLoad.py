@@ -22,16 +22,19 @@ class TranslationalLoad(Fmi2Slave):
         Var("y_lin", "m", "position at which F_load was evaluated"),
         Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
         Var("dF_dt", "N/s", "rate of F_load at fixed motion over the step (the external force's ramp)"),
+        Var("t_F", "s", "time at which F_load was evaluated (end of the load's last step: F_ext ramped on by "
+                        "dFext_dt over it)"),
     )
 
     def build(self, params):
         self.physics = Physics(params)
-        self._publish()
+        self._publish(self.fmu_time, 0.0)
 
-    def _publish(self):
-        port = self.physics.port(self.y, self.v, self.F_ext, self.dFext_dt)
+    def _publish(self, t, ahead):
+        port = self.physics.port(self.y, self.v, self.F_ext, self.dFext_dt, ahead)
         self.F_load, self.k_load, self.b_load, self.m_load = port.force, port.stiffness, port.damping, port.mass
         self.y_lin, self.v_lin, self.dF_dt = port.y_lin, port.v_lin, port.dforce_dt
+        self.t_F = t + ahead
 
     def advance(self, t, h):
-        self._publish()
+        self._publish(t, h)

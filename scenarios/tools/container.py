@@ -19,38 +19,47 @@ from typing import Any
 
 from ..catalogue import resolve_scenario
 from ..master import expand_outputs
-from .interop import exported_structure
+from .interop import exported_structure, fmu_with_start_values
 from ..model import ScenarioError
+from ..ssp import export_source
 
 
 def export_container(name: str, out: Path, overrides: dict[str, Any] | None = None,
                      fmu_dir: Path | None = None) -> Path:
-    from fmpy import read_model_description
-    from fmpy.container_fmu import Configuration
-    from fmpy.container_fmu.cli import create_container_fmu
-    from fmpy.container_fmu.config import Component, Connection
-    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
-
     from ..run import DEFAULT_FMU_DIR
 
     fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
     resolved = resolve_scenario(name, overrides or {})
     structure = exported_structure(resolved)
     e = resolved.experiment
+    with tempfile.TemporaryDirectory() as tmp:
+        return _export(name, Path(out), resolved, structure, e, fmu_dir, Path(tmp))
+
+
+def _export(name, out, resolved, structure, e, fmu_dir, tmp):
+    from fmpy import read_model_description
+    from fmpy.container_fmu import Configuration
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Connection
+    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
+
     comps, mds = {}, {}
+    copies = tmp / "fmus"
+    copies.mkdir()
     for c in structure.components:
         path = fmu_dir / f"{c.fmu}.fmu"
         if not path.exists():
             raise ScenarioError(f"missing FMU {path}; build it with: python build_fmus.py")
-        mds[c.name] = read_model_description(str(path))
-        if not mds[c.name].fmiVersion.startswith("2"):
-            raise ScenarioError(f"{path} is an FMI {mds[c.name].fmiVersion} FMU; the container export (an FMI 2.0 "
+        md = read_model_description(str(path))
+        if not md.fmiVersion.startswith("2"):
+            raise ScenarioError(f"{path} is an FMI {md.fmiVersion} FMU; the container export (an FMI 2.0 "
                                 "FMU) nests FMI 2.0 FMUs only, the set it was tested with: export from fmus/")
-        comps[c.name] = Component(name=c.name, filename=path, modelDescription=mds[c.name])
-    # nested FMUs of the same file are extracted under resources/<file stem>: one component per FMU file only
-    stems = [c.fmu for c in structure.components]
-    if len(set(stems)) != len(stems):
-        raise ScenarioError("the FMPy container holds each FMU file once; this scenario uses one twice")
+        # the container extracts each nested FMU under resources/<file stem>: every component gets a copy
+        # under a name of its own (two SignalSources), with the scenario's values as its start values
+        copy = copies / Path(export_source(c.name, c.fmu)).name
+        copy.write_bytes(fmu_with_start_values(path, c.parameters, copy_for=c.name))
+        mds[c.name] = read_model_description(str(copy))
+        comps[c.name] = Component(name=c.name, filename=copy, modelDescription=mds[c.name])
 
     def var(inst: str, name: str):
         return next(v for v in mds[inst].modelVariables if v.name == name)
@@ -96,15 +105,13 @@ def export_container(name: str, out: Path, overrides: dict[str, Any] | None = No
                                 endConnectors=[var(di, dv)]))
     config = Configuration(parallelDoStep=False, modelDescription=md, components=list(comps.values()),
                            connections=conns, variableMappings=mappings)
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     target = out / f"{name}.fmu"
-    with tempfile.TemporaryDirectory() as tmp:
-        unz = Path(tmp) / "unzip"
-        unz.mkdir()
-        built = Path(tmp) / "container.fmu"
-        create_container_fmu(config, unz, built)
-        _fix_types(built, target)
+    unz = tmp / "unzip"
+    unz.mkdir()
+    built = tmp / "container.fmu"
+    create_container_fmu(config, unz, built)
+    _fix_types(built, target)
     return target
 
 

@@ -24,7 +24,7 @@ from components.sources import KINDS
 from ..catalogue import ResolvedScenario, resolve_scenario
 from ..model import ComponentSpec, Connection, ScenarioError, SystemStructure
 from ..master import expand_outputs
-from ..ssp import write_ssd
+from ..ssp import export_source, write_ssd
 
 
 def source_name(target: str) -> str:
@@ -94,7 +94,8 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
     target = out / f"{name}.ssp"
     # one FMU copy per component, its start values set to the scenario's: a master that applies no
     # parameter bindings (or not the one parameter set they all belong to) still runs the scenario
-    sources = {c.name: f"resources/{c.name}/{c.fmu}.fmu" for c in structure.components}
+    # every copy under a file name of its own (two SignalSources must not share SignalSource.fmu)
+    sources = {c.name: export_source(c.name, c.fmu) for c in structure.components}
     with tempfile.TemporaryDirectory() as tmp:
         ssd = Path(tmp) / "SystemStructure.ssd"
         e = resolved.experiment
@@ -102,16 +103,23 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
             z.write(ssd, "SystemStructure.ssd")
             for comp in structure.components:
-                z.writestr(sources[comp.name], fmu_with_start_values(fmu_dir / f"{comp.fmu}.fmu", comp.parameters))
+                z.writestr(sources[comp.name], fmu_with_start_values(fmu_dir / f"{comp.fmu}.fmu", comp.parameters,
+                                                                     copy_for=comp.name))
     return target
 
 
-def fmu_with_start_values(fmu: Path, values: dict[str, float]) -> bytes:
+def fmu_with_start_values(fmu: Path, values: dict[str, float], copy_for: str = "") -> bytes:
     """``fmu`` with ``values`` as the start values of its parameters: in modelDescription.xml (what a tool
-    shows and may set) and in ``resources/start_values.json`` (what the FMU itself starts from)."""
+    shows and may set) and in ``resources/start_values.json`` (what the FMU itself starts from).
+
+    ``copy_for``: the component the copy is for; the copy then gets a GUID (FMI 3.0: instantiation token)
+    of its own, derived from the original's and that name: an importer that keeps one extraction per GUID
+    (libcosim does) would otherwise run two copies of one FMU, e.g. two SignalSources, from one folder
+    with one start_values.json."""
     import io
     import json
     import re
+    import uuid
 
     from components.adapters.base import START_VALUES_FILE
 
@@ -119,9 +127,15 @@ def fmu_with_start_values(fmu: Path, values: dict[str, float]) -> bytes:
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml" and values:
+            if item.filename == "modelDescription.xml" and (values or copy_for):
                 text = data.decode("utf-8")
                 fmi3 = 'fmiVersion="3.0"' in text
+                if copy_for:
+                    key = "instantiationToken" if fmi3 else "guid"
+                    text, n = re.subn(rf'(\s{key}=")([^"]*)(")', lambda m: m.group(1) + str(
+                        uuid.uuid5(uuid.NAMESPACE_URL, f"{m.group(2)}/{copy_for}")) + m.group(3), text, count=1)
+                    if n != 1:
+                        raise ScenarioError(f"{fmu.name} has no {key} in its modelDescription.xml")
                 for name, value in values.items():
                     pattern = re.compile(rf'(<Float64 name="{re.escape(name)}"[^>]*?start=")[^"]*(")' if fmi3 else
                                          rf'(<ScalarVariable name="{re.escape(name)}"[^>]*>\s*<Real[^>]*?start=")'
@@ -156,7 +170,7 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
         with zipfile.ZipFile(ssp) as z:
             z.extractall(tmp)
         for comp in structure.components:
-            version = read_model_description(str(Path(tmp) / "resources" / comp.name / f"{comp.fmu}.fmu")).fmiVersion
+            version = read_model_description(str(Path(tmp) / comp.source)).fmiVersion
             if not version.startswith(("1", "2")):
                 raise ScenarioError(f"libcosim loads FMI 1.0 and 2.0 FMUs only; {comp.name} is FMI {version} "
                                     "(export from the FMI 2.0 set, fmus/)")
@@ -171,12 +185,14 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
             if idx is None:
                 raise ScenarioError(f"libcosim has no instance {inst!r}")
             comp = structure.component(inst)
-            md = read_model_description(str(Path(tmp) / "resources" / inst / f"{comp.fmu}.fmu"))
+            md = read_model_description(str(Path(tmp) / comp.source))
             vr = next(v.valueReference for v in md.modelVariables if v.name == var)
             obs.start_time_series(idx, vr, CosimVariableType.REAL)
             refs.append((ref, idx, vr))
         n = int(round(stop_time / step_size))
-        if not ex.simulate_until(n * h_ns):
+        # libcosim's observer holds no sample at the end time of simulate_until: run one step past
+        # stop_time and keep the rows up to it (the last row was missing, which compare() held flat)
+        if not ex.simulate_until((n + 1) * h_ns):
             raise RuntimeError("libcosim simulation failed")
         cols = {}
         times = None
@@ -185,10 +201,11 @@ def run_libcosim(ssp: Path, step_size: float, stop_time: float, outputs: list[st
             cols[ref] = np.asarray(vals, dtype=float)
             times = np.asarray(t, dtype=float) * 1e-9
         del ex
-    out = np.zeros(times.size, dtype=[("time", "f8")] + [(r, "f8") for r in outputs])
-    out["time"] = times
+    keep = times <= stop_time + 0.5 * step_size
+    out = np.zeros(int(keep.sum()), dtype=[("time", "f8")] + [(r, "f8") for r in outputs])
+    out["time"] = times[keep]
     for r in outputs:
-        out[r] = cols[r][:times.size]
+        out[r] = cols[r][:times.size][keep]
     return out
 
 
