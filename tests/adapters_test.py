@@ -223,3 +223,27 @@ def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
     assert got == _run(ref, vr, "Servovalve", 0, 10)
     f.free_state(early)
     _close(s, ref)
+
+
+@EDITIONS
+def test_a_running_state_restored_in_initialisation_mode_stands_after_the_exit(fmu_dir, fmi):
+    """A state taken after 5 steps, set into the same instance after fmiReset while it is in initialisation
+    mode (with other parameters set there): after the exit the instance goes on from the state, as the
+    instance it was taken from."""
+    folder = _folder(fmu_dir, fmi)
+    s, vr = open_slave(folder, "Servovalve", "again")
+    ref, _ = open_slave(folder, "Servovalve", "ref")
+    f = calls(s)
+    for x in (s, ref):
+        initialise(x, vr, {"time_constant": 0.05}, {"u": 2.0})
+        _run(x, vr, "Servovalve", 0, 5)
+    state = f.get_state()
+    s.reset()
+    enter_initialization(s)
+    f.set([vr["time_constant"], vr["u"]], [0.24, -1.0])
+    f.set_state(state)
+    assert f.get([vr["x_v"]]) == calls(ref).get([vr["x_v"]])
+    s.exitInitializationMode()
+    assert _run(s, vr, "Servovalve", 5, 15) == _run(ref, vr, "Servovalve", 5, 15)
+    f.free_state(state)
+    _close(s, ref)

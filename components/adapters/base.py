@@ -307,9 +307,11 @@ class HydroSlave(_RuntimeSlave):
         self.physics = None              # provisional: exit_initialization_mode builds it afresh
 
     def exit_initialization_mode(self):
-        self._in_init = False
+        provisional, self._in_init = self._in_init, False
         try:
-            self._build_checked()
+            if provisional or self.physics is None:
+                self._build_checked()
+            # else: a state taken after an exit was restored in initialisation mode, and it stands
             self._check_finite(self.INPUTS, "input")
             self._check_finite(self.OUTPUTS, "output")
         except FMUInputError:
@@ -412,8 +414,10 @@ class HydroSlave(_RuntimeSlave):
             try:
                 self.restore_internal(internal)
             except (TypeError, ValueError, IndexError, KeyError) as exc:
+                self.physics = None
                 self.fail(f"{self.instance_name}: the FMU state to restore does not fit this "
                           f"{type(self).__name__} FMU ({type(exc).__name__}: {exc})")
+            self._in_init = False          # the physics is the state's, no longer provisional
         except FMUInputError:
             if not self.guarded:
                 raise
