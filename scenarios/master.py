@@ -66,10 +66,16 @@ class CosimResult:
     wall_time: float = 0.0
     steps: int = 0
     meta: dict = field(default_factory=dict)
+    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
-        return self.error is None
+        return self.error is None and not self.interrupted
+
+    @property
+    def status(self) -> str:
+        """``ok``, ``failed`` or ``interrupted`` (what a result file's meta says)."""
+        return "interrupted" if self.interrupted else "failed" if self.error else "ok"
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -77,6 +83,19 @@ class CosimResult:
     @property
     def time(self) -> np.ndarray:
         return self.signals["time"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM through a :class:`scenarios.files.StopFlag`) stopped a run; ``result`` holds every
+    row up to then.  A KeyboardInterrupt, so a loop of runs stops as on any Ctrl-C."""
+
+    def __init__(self, result: "CosimResult"):
+        super().__init__(f"interrupted at t = {result.failed_at:.9g} s")
+        self.result = result
+
+
+class _Stopped(Exception):
+    """The stop flag was seen between two macro steps."""
 
 
 def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: dict, driven: set[str] = frozenset()
@@ -108,6 +127,33 @@ def _split(ref: str) -> tuple[str, str]:
         raise ScenarioError(f"{ref!r} is not of the form instance.variable")
     inst, var = ref.split(".", 1)
     return inst, var
+
+
+def check_experiment(e: Experiment) -> None:
+    """Refuse a run whose times are not finite or that would take or record more than the limits
+    (:data:`MAX_STEPS`, :data:`MAX_ROWS`), before anything is allocated."""
+    for key in ("stop_time", "step_size", "start_time"):
+        value = getattr(e, key)
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"{key} = {value!r} s is not a finite number")
+    if not e.step_size > 0:
+        raise ScenarioError(f"step_size = {e.step_size} s must be > 0 s")
+    if not e.stop_time > e.start_time:
+        raise ScenarioError(f"stop_time = {e.stop_time} s must be after start_time = {e.start_time} s")
+    steps = (e.stop_time - e.start_time) / e.step_size
+    if steps > MAX_STEPS:
+        raise ScenarioError(f"(stop_time - start_time)/step_size = {steps:.3g} communication steps exceeds the limit "
+                            f"of {MAX_STEPS:,} steps per run; use a larger step_size or a shorter run")
+    interval = e.output_interval if e.output_interval else e.step_size
+    if not (isinstance(interval, (int, float)) and math.isfinite(interval) and interval > 0):
+        raise ScenarioError(f"output_interval = {e.output_interval!r} s must be > 0 s")
+    rows = steps / max(1.0, round(interval / e.step_size))
+    if rows > MAX_ROWS:
+        raise ScenarioError(f"the run would record {rows:.3g} rows, more than the limit of {MAX_ROWS:,}; "
+                            f"set a larger output_interval")
+    for name, h in e.steps.items():
+        if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
+            raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")
 
 
 class Master:
@@ -151,29 +197,7 @@ class Master:
 
     # --- set-up -------------------------------------------------------------------
     def _check_experiment(self) -> None:
-        e = self.experiment
-        for key in ("stop_time", "step_size", "start_time"):
-            value = getattr(e, key)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ScenarioError(f"{key} = {value!r} s is not a finite number")
-        if not e.step_size > 0:
-            raise ScenarioError(f"step_size = {e.step_size} s must be > 0 s")
-        if not e.stop_time > e.start_time:
-            raise ScenarioError(f"stop_time = {e.stop_time} s must be after start_time = {e.start_time} s")
-        steps = (e.stop_time - e.start_time) / e.step_size
-        if steps > MAX_STEPS:
-            raise ScenarioError(f"(stop_time - start_time)/step_size = {steps:.3g} communication steps exceeds the limit "
-                                f"of {MAX_STEPS:,} steps per run; use a larger step_size or a shorter run")
-        interval = e.output_interval if e.output_interval else e.step_size
-        if not (isinstance(interval, (int, float)) and math.isfinite(interval) and interval > 0):
-            raise ScenarioError(f"output_interval = {e.output_interval!r} s must be > 0 s")
-        rows = steps / max(1.0, round(interval / e.step_size))
-        if rows > MAX_ROWS:
-            raise ScenarioError(f"the run would record {rows:.3g} rows, more than the limit of {MAX_ROWS:,}; "
-                                f"set a larger output_interval")
-        for name, h in e.steps.items():
-            if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
-                raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")
+        check_experiment(self.experiment)
 
     def _instance(self, name: str) -> Instance:
         inst = self.instances.get(name)
@@ -282,8 +306,12 @@ class Master:
         return self.slot[src]
 
     # --- run ------------------------------------------------------------------------
-    def run(self, progress: Callable[[float], None] | None = None) -> CosimResult:
-        """Initialise, step to ``stop_time`` and give every instance back (kept for the next run)."""
+    def run(self, progress: Callable[[float], None] | None = None, stop=None) -> CosimResult:
+        """Initialise, step to ``stop_time`` and give every instance back (kept for the next run).
+
+        ``stop``: an object whose ``pressed`` is polled between macro steps (a :class:`scenarios.files.StopFlag`).
+        Stopped by it, or by a KeyboardInterrupt -- also one that fired inside an FMU's own Python and came back
+        as a failed FMU call -- the run raises :class:`RunInterrupted` with every row up to then."""
         e = self.experiment
         t0, h = e.start_time, e.step_size
         grid = self._time_grid()
@@ -295,6 +323,7 @@ class Master:
         self._where = ["initialisation", t0]
         wall0 = _time.perf_counter()
         error = None
+        interrupted = False
         row = 0
         try:
             self._initialise(t0, vals)
@@ -302,6 +331,8 @@ class Master:
             row = 1
             next_report = 0.0
             for n in range(n_steps):
+                if stop is not None and stop.pressed:
+                    raise _Stopped
                 self._macro_step(n, grid, vals)
                 if (n + 1) % every == 0 or n + 1 == n_steps:
                     data[row, 0], data[row, 1:] = grid[n + 1], [vals[s] for s in rec_slots]
@@ -310,17 +341,34 @@ class Master:
                     progress((n + 1) / n_steps)
                     next_report += 0.01
         except FMICallException as exc:
-            error = self._failure(exc)
+            if self._interrupted_inside() or (stop is not None and stop.pressed):
+                interrupted = True
+                inst = self.instances.get(self._where[0])
+                if inst is not None:
+                    inst.failed = True              # its state is whatever the interrupt left: free it
+            else:
+                error = self._failure(exc)
+        except (_Stopped, KeyboardInterrupt):
+            interrupted = True
         finally:
             self._finish()
         names = ["time"] + self.record
         out = np.zeros(row, dtype=[(nm, "f8") for nm in names])
         for j, nm in enumerate(names):
             out[nm] = data[:row, j]
-        failed_at = self._where[1] if error else None
-        return CosimResult(out, {"time": "s", **self.units}, error, failed_at, self._where[0] if error else None,
-                           _time.perf_counter() - wall0, n_steps,
-                           meta=dict(coupling=self.coupling, step_size=h, stop_time=e.stop_time))
+        failed_at = self._where[1] if error or interrupted else None
+        result = CosimResult(out, {"time": "s", **self.units}, error, failed_at, self._where[0] if error else None,
+                             _time.perf_counter() - wall0, n_steps,
+                             meta=dict(coupling=self.coupling, step_size=h, stop_time=e.stop_time),
+                             interrupted=interrupted)
+        if interrupted:
+            raise RunInterrupted(result)
+        return result
+
+    def _interrupted_inside(self) -> bool:
+        """A KeyboardInterrupt that fired inside an FMU's Python: the FMU logs it and returns an error."""
+        inst = self.instances.get(self._where[0])
+        return inst is not None and any("KeyboardInterrupt" in m for m in inst.messages)
 
     def _time_grid(self) -> list[float]:
         e = self.experiment

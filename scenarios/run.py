@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from .catalogue import ResolvedScenario, resolve_scenario
-from .master import CosimResult, Master
+from . import files
+from .master import CosimResult, Master, RunInterrupted
 from .model import ScenarioError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -120,10 +121,18 @@ def _add_derived(resolved: ResolvedScenario, result: CosimResult) -> CosimResult
     return result
 
 
-def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=None) -> CosimResult:
-    """Co-simulate a resolved scenario with the FMUs in ``fmu_dir`` (default ``fmus/``)."""
+def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=None, stop=None) -> CosimResult:
+    """Co-simulate a resolved scenario with the FMUs in ``fmu_dir`` (default ``fmus/``).
+
+    ``stop``: a :class:`scenarios.files.StopFlag` polled between steps; stopped (or on Ctrl-C) it raises
+    :class:`~scenarios.master.RunInterrupted` holding every row up to then."""
     master = Master(resolved.system, resolved.experiment, Path(fmu_dir or DEFAULT_FMU_DIR), resolved.coupling)
-    result = master.run(progress=progress)
+    try:
+        result = master.run(progress=progress, stop=stop)
+    except RunInterrupted as exc:
+        exc.result.meta.update(scenario=resolved.scenario.name, settings=resolved.values)
+        _add_derived(resolved, exc.result)
+        raise
     result.meta.update(scenario=resolved.scenario.name, settings=resolved.values)
     return _add_derived(resolved, result)
 
@@ -158,21 +167,41 @@ def csv_text(result: CosimResult) -> str:
 def csv_meta(result: CosimResult) -> dict:
     """What ``<stem>.meta.json`` holds: columns, units, error, timing and the run's settings."""
     names = list(result.signals.dtype.names)
-    return dict(columns=names, units={n: result.units.get(n, "") for n in names}, error=result.error,
+    return dict(status=result.status, columns=names, units={n: result.units.get(n, "") for n in names},
+                error=result.error, interrupted_at=result.failed_at if result.interrupted else None,
                 failed_at=result.failed_at, failed_instance=result.failed_instance,
                 wall_time_s=result.wall_time, **{k: v for k, v in result.meta.items()})
 
 
+def _prepare_csv(result: CosimResult, path: Path) -> list[tuple[Path, Path]]:
+    """The CSV and its meta in temporaries of their own: ``[(tmp, final), ...]`` for :func:`files.commit`."""
+    meta = path.with_suffix(".meta.json")
+    pairs = [(files.prepare(path, lambda t: t.write_text(csv_text(result))), path)]
+    try:
+        pairs.append((files.prepare(meta, lambda t: t.write_text(json.dumps(csv_meta(result), indent=2,
+                                                                             default=float))), meta))
+    except BaseException:
+        files.discard(t for t, _ in pairs)
+        raise
+    return pairs
+
+
 def write_csv(result: CosimResult, path: Path) -> None:
-    """CSV with ``time`` first, then ``instance.variable`` columns (SI); units in ``<stem>.meta.json``."""
+    """CSV with ``time`` first, then ``instance.variable`` columns (SI); units and ``status`` (ok, failed,
+    interrupted) in ``<stem>.meta.json``.  Both are complete or, on a write error, the earlier pair is left."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(csv_text(result))
-    path.with_suffix(".meta.json").write_text(json.dumps(csv_meta(result), indent=2, default=float))
+    files.commit(_prepare_csv(result, path))
 
 
 def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") -> None:
     """PNG of the headline signals, one panel each (display units: bar, mm)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    files.write_with(path, lambda t: _save_figure(result, headline, t, title))
+
+
+def _save_figure(result: CosimResult, headline: list[str], path: Path, title: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -199,22 +228,49 @@ def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") 
         fig.suptitle(title, fontsize=10)
     if result.error:
         axes[0, 0].set_title(f"run failed: {result.error[:90]}", fontsize=8, color="red")
+    elif result.interrupted:
+        axes[0, 0].set_title(f"interrupted at t = {result.failed_at:.6g} s", fontsize=8, color="red")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")
     plt.close(fig)
 
 
 def run_to_files(name: str, out: Path, overrides: dict[str, Any], fmu_dir: Path | None = None,
-                 show_progress: bool = True) -> CosimResult:
-    """``run`` + CSV + meta + PNG into ``out``; a failed run still writes what it computed."""
+                 show_progress: bool = True, stop=None) -> CosimResult:
+    """``run`` + CSV + meta + PNG into ``out``; a failed or interrupted run still writes what it computed
+    (meta ``status``: ok, failed, interrupted) and an interrupted one then raises
+    :class:`~scenarios.master.RunInterrupted`.
+
+    The three files are written to temporaries and put in place together: a write error (a full disk)
+    raises :class:`scenarios.files.WriteError` naming the file and leaves an earlier run's three files as
+    they were, never a new CSV beside an old meta and plot."""
     resolved = resolve_scenario(name, overrides)
-    result = simulate(resolved, fmu_dir, Progress(name) if show_progress else None)
-    out = Path(out)
-    write_csv(result, out / f"{name}.csv")
-    plot(result, resolved.experiment.headline, out / f"{name}.png", resolved.scenario.description)
+    bar = Progress(name) if show_progress else None
+    try:
+        result = simulate(resolved, fmu_dir, bar, stop)
+    except RunInterrupted as exc:
+        if bar:
+            bar.close()
+        _write_set(exc.result, resolved, Path(out), name)
+        raise
+    if bar:
+        bar.close()
+    _write_set(result, resolved, Path(out), name)
     return result
 
 
+def _write_set(result: CosimResult, resolved: ResolvedScenario, out: Path, name: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    pairs = _prepare_csv(result, out / f"{name}.csv")
+    try:
+        png = out / f"{name}.png"
+        pairs.append((files.prepare(png, lambda t: _save_figure(result, resolved.experiment.headline, t,
+                                                                resolved.scenario.description)), png))
+    except BaseException:
+        files.discard(t for t, _ in pairs)
+        raise
+    files.commit(pairs)
+
+
 __all__ = ["run", "simulate", "write_csv", "csv_text", "csv_meta", "plot", "run_to_files", "Progress",
-           "ScenarioError"]
+           "ScenarioError", "RunInterrupted"]

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..tools.sweep import parse_grid, run_sweep, summarize
+from .. import files
+from ..tools.sweep import check_runs, parse_grid, run_sweep, summarize
 from .stability import GROWTH_LIMIT
 
 #: the root locus is a continuous, unsaturated analysis: sample at the plant step and open the amplifier limit
@@ -74,7 +75,7 @@ def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True,
     from .reproduce_cho import linear_model
 
     points = [dict(CHO_KP["base"], **p) for p in parse_grid([CHO_KP["grid"]])]
-    res = run_sweep(CHO_KP["scenario"], points, out, workers, scheduler, fmu_dir, progress)
+    res = run_sweep(CHO_KP["scenario"], points, out, workers, scheduler, fmu_dir, progress, label="cho_kp")
     g = g_fu(linear_model())
     g0 = float(control.dcgain(g))
     k_crit, k_crit_d = _linear_limits(g)
@@ -82,8 +83,8 @@ def cho_kp(out: Path, workers=None, scheduler=None, fmu_dir=None, progress=True,
     limits = cho_limits(k_stable, k_sim, fmu_dir, ode) if math.isfinite(k_sim) and k_stable > 0 else {}
     ok = sorted((r for r in res.records if r["status"] == "ok"), key=lambda r: r["settings"]["Kp"])
     text = _cho_study_text(ok, g, g0, k_crit, k_crit_d, limits)
-    (Path(out) / "study.md").write_text(text)
-    (Path(out) / "limits.json").write_text(json.dumps(dict(root_locus=k_crit, sampled_linear=k_crit_d,
+    files.write_text(Path(out) / "study.md", text)
+    files.write_text(Path(out) / "limits.json", json.dumps(dict(root_locus=k_crit, sampled_linear=k_crit_d,
                                                            **{k.replace(" ", "_").replace("-", "_"): v
                                                               for k, v in limits.items()}), indent=2))
     _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d)
@@ -152,7 +153,7 @@ def _plot_cho(out, ok, g0, k_crit, k_sim, k_crit_d):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(Path(out) / "cho_kp_study.png", dpi=110)
+    files.write_with(Path(out) / "cho_kp_study.png", lambda t: fig.savefig(t, dpi=110, format="png"))
     plt.close(fig)
 
 
@@ -180,8 +181,8 @@ def kim_points(runs_per_controller: int, seed: int = 7) -> list[dict]:
 
 
 def kim_robustness(out: Path, runs: int = 30, workers=None, scheduler=None, fmu_dir=None, progress=True) -> str:
-    points = kim_points(runs)
-    res = run_sweep("velocity_step", points, out, workers, scheduler, fmu_dir, progress)
+    points = kim_points(check_runs(runs, what="runs"))
+    res = run_sweep("velocity_step", points, out, workers, scheduler, fmu_dir, progress, label="kim_robustness")
     ok = [r for r in res.records if r["status"] == "ok"]
     stats = {}
     for ctrl in CONTROLLERS:
@@ -194,7 +195,7 @@ def kim_robustness(out: Path, runs: int = 30, workers=None, scheduler=None, fmu_
                                   mean=float(np.mean(fin)) if fin.size else None,
                                   p5=float(np.percentile(fin, 5)) if fin.size else None,
                                   p95=float(np.percentile(fin, 95)) if fin.size else None)
-    (Path(out) / "study.json").write_text(json.dumps(stats, indent=2))
+    files.write_text(Path(out) / "study.json", json.dumps(stats, indent=2))
     lines = ["# Kim & Chang robustness: +-20 % plant errors, nominal controllers", "",
              f"{runs} random plants (uniform +-20 % on {', '.join(KIM_FACTORS)}), each with the three controllers; "
              "R = 50 rad/s, 5 N.m from 1 s to 1.5 s.", "",
@@ -203,7 +204,7 @@ def kim_robustness(out: Path, runs: int = 30, workers=None, scheduler=None, fmu_
         for m, s in ms.items():
             f = lambda x: "n/a" if x is None else f"{x:.4g}"
             lines.append(f"| {ctrl} | {m} | {f(s['mean'])} | {f(s['p5'])} | {f(s['p95'])} | {s['not_recovered']} |")
-    (Path(out) / "study.md").write_text("\n".join(lines) + "\n")
+    files.write_text(Path(out) / "study.md", "\n".join(lines) + "\n")
     _plot_kim(out, ok)
     return summarize(res, "sample")
 
@@ -226,7 +227,7 @@ def _plot_kim(out, ok):
         ax.legend(fontsize=7)
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(Path(out) / "kim_robustness_study.png", dpi=110)
+    files.write_with(Path(out) / "kim_robustness_study.png", lambda t: fig.savefig(t, dpi=110, format="png"))
     plt.close(fig)
 
 

@@ -4,20 +4,29 @@ Every error a user can make (unknown scenario, component, variable or
 parameter, malformed value, missing or invalid FMU) ends with exit status 2
 and one line naming what is wrong and the valid choices; an FMU that fails
 mid-run ends with status 1 after the CSV with every row up to the failure has
-been written.
+been written; a result that cannot be written (a full disk) ends with status 1
+and one line naming the file; Ctrl-C or SIGTERM ends with status 130 after
+what was computed is written (see docs/faults.md).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import zipfile
 from pathlib import Path
 
 from components.parameters import ParameterError
 
+from .. import files
 from ..catalogue import load_scenario, scenario_names, settable
+from ..master import RunInterrupted
 from ..model import ScenarioError
 from ..run import DEFAULT_FMU_DIR, run_to_files
-from .sweep import SweepInterrupted
+from .sweep import SweepWriteError
+
+
+class OutputError(Exception):
+    """A result could not be written; exit status 1."""
 
 
 def _parse_sets(items: list[str]) -> dict[str, str]:
@@ -47,10 +56,27 @@ def _with_outputs(overrides: dict, args) -> dict:
     return overrides
 
 
+def _interrupted(stop, exc: RunInterrupted, csv_path: Path, extra: str = "") -> files.Interrupted:
+    return files.Interrupted(f"interrupted ({stop.name}) at t = {exc.result.failed_at:.6g} s; the rows up to then "
+                             f"are in {csv_path} (meta status: interrupted){extra}")
+
+
+def _write_failed(exc: OSError, out: Path) -> OutputError:
+    return OutputError(f"cannot write {exc.filename}: {exc.strerror or exc}; nothing in {out} was replaced "
+                       "(an earlier run's files there are as they were)")
+
+
 def cmd_run(args) -> int:
     overrides = _with_outputs(_parse_sets(args.set), args)
     out = _writable(args.out)
-    result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet)
+    with files.StopFlag() as stop:
+        try:
+            result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet,
+                                  stop=stop)
+        except RunInterrupted as exc:
+            raise _interrupted(stop, exc, out / (args.name + ".csv")) from None
+        except files.WriteError as exc:
+            raise _write_failed(exc, out) from None
     if result.error:
         print(f"error: {result.error} (rows up to the failure in {out / (args.name + '.csv')})", file=sys.stderr)
         return 1
@@ -63,14 +89,29 @@ def cmd_run(args) -> int:
 def cmd_run_all(args) -> int:
     out = _writable(args.out)
     failed = []
-    for name in scenario_names():
-        result = run_to_files(name, out, {}, Path(args.fmus), show_progress=not args.quiet)
-        status = "ok" if result.ok else f"FAILED: {result.error}"
-        print(f"{name}: {result.steps} steps, {result.wall_time:.2f} s wall, {status}")
-        if not result.ok:
-            failed.append(name)
-    print(f"wrote {len(scenario_names())} scenarios to {out}/ (NAME.csv, NAME.meta.json, NAME.png)")
+    names = scenario_names()
+    with files.StopFlag() as stop:
+        for i, name in enumerate(names):
+            try:
+                result = run_to_files(name, out, {}, Path(args.fmus), show_progress=not args.quiet, stop=stop)
+            except RunInterrupted as exc:
+                raise _interrupted(stop, exc, out / (name + ".csv"), f"; {i} of {len(names)} scenarios finished "
+                                   "before it") from None
+            except files.WriteError as exc:
+                raise _write_failed(exc, out) from None
+            _report(name, result, failed)
+            if stop.pressed:
+                raise files.Interrupted(f"interrupted ({stop.name}) after {i + 1} of {len(names)} scenarios; "
+                                        f"their files are in {out}")
+    print(f"wrote {len(names)} scenarios to {out}/ (NAME.csv, NAME.meta.json, NAME.png)")
     return 1 if failed else 0
+
+
+def _report(name, result, failed) -> None:
+    status = "ok" if result.ok else f"FAILED: {result.error}"
+    print(f"{name}: {result.steps} steps, {result.wall_time:.2f} s wall, {status}")
+    if not result.ok:
+        failed.append(name)
 
 
 PAPERS = ("cho2001", "kim1992")
@@ -130,8 +171,12 @@ def cmd_calibrate(args) -> int:
 
 def cmd_export(args) -> int:
     from .interop import export_ssp
+    from .sweep import check_fmus
 
     overrides = _with_outputs(_parse_sets(args.set), args)
+    from ..catalogue import resolve_scenario
+    resolve_scenario(args.name, overrides)           # an unknown scenario or setting first, as for run
+    check_fmus(args.name, Path(args.fmus))           # a missing or damaged FMU: one line naming it
     if args.container:
         from .container import export_container
         path = export_container(args.name, _writable(args.out), overrides, Path(args.fmus))
@@ -142,34 +187,62 @@ def cmd_export(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import default_of, parse_grid, parse_samples, run_sweep, summarize
+    from .sweep import (check_runs, check_scheduler, check_seed, check_workers, default_of, parse_grid,
+                        parse_samples, run_sweep, summarize)
 
-    out = _writable(args.out)
+    # every option first: a bad study is refused before the output folder, the FMUs or a cluster are touched
+    if args.max_points < 1:
+        raise ScenarioError(f"--max-points {args.max_points}: must be >= 1")
+    if args.workers is not None:
+        check_workers(args.workers)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+        if args.workers is not None:
+            raise ScenarioError("use --workers (a local cluster) or --scheduler (an existing one), not both")
+    check_seed(args.seed)
+    if args.runs is not None:
+        check_runs(args.runs, args.max_points)
     common = dict(workers=args.workers, scheduler=args.scheduler, fmu_dir=Path(args.fmus),
                   progress=not args.quiet)
     if args.study:
         from ..papers.studies import STUDIES
         if args.study not in STUDIES:
             raise ScenarioError(f"unknown study {args.study!r}; valid: {', '.join(STUDIES)}")
+        if args.name or args.grid or args.sample or args.set or args.output:
+            raise ScenarioError(f"--study {args.study} takes no scenario, --grid, --sample, --set or --output")
+        if args.runs is not None and args.study != "kim_robustness":
+            raise ScenarioError("--runs applies to --study kim_robustness only")
         fn = STUDIES[args.study]
-        extra = {"runs": args.runs} if args.study == "kim_robustness" and args.runs else {}
+        extra = {"runs": args.runs} if args.runs is not None else {}
+        out = _writable(args.out)
         print(fn(out, **extra, **common))
         return 0
     if not args.name:
         raise ScenarioError("sweep needs a scenario name or --study")
+    load_scenario(args.name)
     base = _with_outputs(_parse_sets(args.set), args)
     if args.grid and args.sample:
         raise ScenarioError("use --grid or --sample, not both")
     if args.grid:
-        points, kind = parse_grid(args.grid), "grid"
+        if args.runs is not None:
+            raise ScenarioError("--runs applies to --sample only (a grid has its counts)")
+        twice = sorted(set(base) & {g.partition("=")[0].strip() for g in args.grid})
+        if twice:
+            raise ScenarioError(f"{twice[0]} is given by --set and --grid; give it once")
+        points, kind = parse_grid(args.grid, args.max_points), "grid"
     elif args.sample:
-        if not args.runs:
+        if args.runs is None:
             raise ScenarioError("--sample needs --runs N")
-        points, kind = parse_samples(args.sample, args.runs, lambda k: default_of(args.name, k), args.seed), "sample"
+        twice = sorted(set(base) & {g.partition("=")[0].strip() for g in args.sample})
+        if twice:
+            raise ScenarioError(f"{twice[0]} is given by --set and --sample; give it once")
+        points, kind = parse_samples(args.sample, args.runs, lambda k: default_of(args.name, k), args.seed,
+                                     args.max_points), "sample"
     else:
         raise ScenarioError("sweep needs --grid or --sample")
     points = [dict(base, **p) for p in points]
-    result = run_sweep(args.name, points, out, **common)
+    out = _writable(args.out)
+    result = run_sweep(args.name, points, out, max_points=args.max_points, **common)
     print(summarize(result, kind))
     return 1 if result.failed else 0
 
@@ -263,6 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     ps.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
     ps.add_argument("--study", help="cho_kp | kim_robustness")
+    ps.add_argument("--max-points", type=int, default=1_000_000,
+                    help="refuse a study of more points than this (default 1,000,000)")
     _io(ps, out="out/sweep")
     ps.set_defaults(func=cmd_sweep)
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
@@ -286,14 +361,23 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
-    except SweepInterrupted as exc:    # Ctrl-C in a sweep: what finished is kept, the same command resumes
+    except files.Interrupted as exc:   # Ctrl-C or SIGTERM: what finished is kept (a sweep: the same command resumes)
         print(f"error: {exc}", file=sys.stderr)
         return 130
+    except (OutputError, SweepWriteError) as exc:     # a full disk while writing results
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except files.WriteError as exc:
+        print(f"error: cannot write {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     except BrokenPipeError:   # e.g. piped into head
         return 0
     except OSError as exc:    # an unwritable --out, a full disk, a missing file
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except zipfile.BadZipFile as exc:   # an FMU that is not a zip file, found past the checks
+        print(f"error: invalid FMU (not a zip file): {exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # never a traceback: one line, and what to report
         print(f"error: internal error {type(exc).__name__}: {exc} (please report this with the command line)",

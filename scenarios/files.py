@@ -1,0 +1,169 @@
+"""Files that are either complete or absent, and Ctrl-C / SIGTERM as a flag.
+
+Every result file is written under a temporary name of its own in the same folder
+(``.NAME.<pid>.<random>.tmp``), flushed to disk (``fsync``) and renamed over its final name
+(``os.replace``, atomic on POSIX): a kill, a full disk or a second process never leaves a cut-off
+file under a final name, and two processes never share a temporary name.  A failed write removes its
+temporary and raises :class:`WriteError`, which names the final file.
+"""
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import threading
+from pathlib import Path
+from typing import Callable, Iterable
+
+#: test hook: a callable run before every write with the final path (raise OSError(ENOSPC) to simulate a full
+#: disk); the fault-injection tests set it in-process, or through HYDROSERVO_FAULT_ENOSPC_AFTER (see below)
+BEFORE_WRITE: Callable[[Path], None] | None = None
+
+
+class WriteError(OSError):
+    """A result file could not be written (full disk, quota, permissions); ``filename`` is the final name."""
+
+
+def temp_name(path: Path) -> Path:
+    path = Path(path)
+    return path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+
+
+def is_temp(path: Path) -> bool:
+    return path.name.startswith(".") and path.name.endswith(".tmp")
+
+
+def _env_fault(path: Path) -> None:
+    """``HYDROSERVO_FAULT_ENOSPC_AFTER=N``: the (N+1)-th write of this process fails with ENOSPC (tests only:
+    a full disk in a subprocess where no small file system can be mounted)."""
+    global _WRITES
+    limit = os.environ.get("HYDROSERVO_FAULT_ENOSPC_AFTER")
+    if limit is None:
+        return
+    _WRITES += 1
+    if _WRITES > int(limit):
+        import errno
+
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+_WRITES = 0
+
+
+def prepare(path: Path, write: Callable[[Path], None]) -> Path:
+    """Write ``path``'s new content to a temporary of its own with ``write(tmp)`` and fsync it; return the
+    temporary (not yet in place: :func:`commit` it, alone or together with others)."""
+    path = Path(path)
+    tmp = temp_name(path)
+    try:
+        _env_fault(path)
+        if BEFORE_WRITE is not None:
+            BEFORE_WRITE(path)
+        write(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        _remove(tmp)
+        raise WriteError(exc.errno, exc.strerror or str(exc), str(path)) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+    return tmp
+
+
+def commit(pairs: Iterable[tuple[Path, Path]]) -> None:
+    """Rename every prepared temporary over its final name."""
+    for tmp, path in pairs:
+        os.replace(tmp, path)
+
+
+def discard(tmps: Iterable[Path]) -> None:
+    for tmp in tmps:
+        _remove(tmp)
+
+
+def _remove(p: Path) -> None:
+    try:
+        os.unlink(p)
+    except OSError:
+        pass
+
+
+def write_text(path: Path, text: str) -> None:
+    """``path`` with ``text``, complete or not at all."""
+    path = Path(path)
+    tmp = prepare(path, lambda t: t.write_text(text))
+    os.replace(tmp, path)
+
+
+def write_with(path: Path, write: Callable[[Path], None]) -> None:
+    """``path`` written by ``write(tmp)`` (a savefig, a parquet writer), complete or not at all."""
+    path = Path(path)
+    os.replace(prepare(path, write), path)
+
+
+def append_line(fd: int, text: str, path: Path) -> None:
+    """One line appended to the ``O_APPEND`` descriptor ``fd`` in one ``write`` (a killed process never
+    leaves half a line); a write that fails part-way (a full disk) is cut back to the line before it."""
+    data = (text + "\n").encode()
+    size = None
+    try:
+        size = os.fstat(fd).st_size
+        _env_fault(Path(path))
+        if BEFORE_WRITE is not None:
+            BEFORE_WRITE(Path(path))
+        done = 0
+        while done < len(data):
+            done += os.write(fd, data[done:])
+    except OSError as exc:
+        if size is not None:
+            try:
+                os.ftruncate(fd, size)
+            except OSError:
+                pass
+        raise WriteError(exc.errno, exc.strerror or str(exc), str(path)) from None
+
+
+class StopFlag:
+    """SIGINT (Ctrl-C) and SIGTERM (a batch scheduler, ``timeout``, ``kill``) as a flag the work loop polls,
+    instead of a KeyboardInterrupt raised wherever the main thread happens to be -- inside an FMU's own
+    Python, where it comes back as a failed FMU call, or in a garbage-collector callback, where Python drops
+    it.  A second signal while the first is not yet handled raises KeyboardInterrupt (a loop that does not
+    poll can still be stopped).  Outside the main thread it installs nothing."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.pressed = False
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> "StopFlag":
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._previous[s] = signal.signal(s, self._press)
+        return self
+
+    def _press(self, signum, frame) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+        self.pressed, self.signum = True, signum
+
+    @property
+    def name(self) -> str:
+        return "SIGTERM" if self.signum == signal.SIGTERM else "Ctrl-C"
+
+    def __exit__(self, *exc) -> bool:
+        for s, prev in self._previous.items():
+            # a handler installed outside Python reads as None: put Python's default back then
+            signal.signal(s, prev if prev is not None else
+                          (signal.default_int_handler if s == signal.SIGINT else signal.SIG_DFL))
+        self._previous.clear()
+        return False
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM stopped a command after it had written what it finished (exit status 130)."""
