@@ -11,6 +11,7 @@ what was computed is written (see docs/faults.md).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import zipfile
 from pathlib import Path
@@ -352,8 +353,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        # python -m scenarios loads with SIGINT blocked (scenarios/__main__.py): a Ctrl-C meanwhile lands here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        args = parser.parse_args(argv)
         return args.func(args)
     except (ScenarioError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)

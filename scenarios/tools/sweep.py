@@ -646,9 +646,18 @@ def make_client(workers: int | None, scheduler: str | None):
     import warnings
 
     main = threading.current_thread() is threading.main_thread()
+    previous = None
     if main:
-        # before dask is imported: the threads it starts (one of them spawns the workers) inherit the mask
+        # multiprocessing's resource tracker, started on first use, unblocks SIGINT in the thread that starts it
+        # (and so in every thread made after): start it before the mask below
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+        # the worker processes start with SIGINT ignored (an ignored signal stays ignored across exec, and
+        # Python then installs no KeyboardInterrupt handler); blocked as well in this thread, a Ctrl-C meanwhile
+        # is kept pending (Linux does not discard a blocked signal) and reaches the client's handler below
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         from dask.distributed import Client, LocalCluster
 
@@ -657,10 +666,12 @@ def make_client(workers: int | None, scheduler: str | None):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.CRITICAL, preload=["scenarios.tools.preload"])
+                                   silence_logs=logging.CRITICAL,
+                                   preload=["scenarios.tools.preload", "scenarios.tools.local_worker"])
         return Client(cluster), cluster
     finally:
         if main:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
@@ -928,7 +939,15 @@ def _run_todo(name, todo, out, workers, scheduler, progress, client, blobs, reco
     with files.StopFlag() as stop:
         try:
             if own:
-                client, cluster = make_client(workers, scheduler)
+                try:
+                    client, cluster = make_client(workers, scheduler)
+                except ScenarioError:
+                    raise
+                except Exception as exc:         # noqa: BLE001 -- workers killed while starting, a bad host
+                    if stop.pressed:
+                        raise KeyboardInterrupt from None
+                    raise ScenarioError(f"cannot start the Dask cluster: {type(exc).__name__}: "
+                                        f"{(str(exc).splitlines() or [''])[0][:200]}") from None
             if stop.pressed:
                 raise KeyboardInterrupt
             bar = Progress(f"sweep {name}", delay=0.0, total=len(todo)) if progress else None
