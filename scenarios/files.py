@@ -136,7 +136,9 @@ class StopFlag:
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, signals: tuple[int, ...] | None = None):
+        if signals is not None:
+            self.SIGNALS = tuple(signals)
         self.pressed = False
         self.signum: int | None = None
         self._previous: dict[int, object] = {}

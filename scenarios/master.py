@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import operator
+import signal
 from collections import deque
 import time as _time
 from dataclasses import dataclass, field
@@ -312,6 +313,20 @@ class Master:
         ``stop``: an object whose ``pressed`` is polled between macro steps (a :class:`scenarios.files.StopFlag`).
         Stopped by it, or by a KeyboardInterrupt -- also one that fired inside an FMU's own Python and came back
         as a failed FMU call -- the run raises :class:`RunInterrupted` with every row up to then."""
+        own_stop = None
+        if stop is None and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            # Ctrl-C as a flag for the length of the run: a KeyboardInterrupt raised inside an FMU's Python comes
+            # back as a failed FMU call (or a failed instantiation) and would be reported as the FMU's error
+            from .files import StopFlag
+
+            own_stop = stop = StopFlag((signal.SIGINT,)).__enter__()
+        try:
+            return self._run(progress, stop)
+        finally:
+            if own_stop is not None:
+                own_stop.__exit__(None, None, None)
+
+    def _run(self, progress, stop) -> CosimResult:
         e = self.experiment
         t0, h = e.start_time, e.step_size
         grid = self._time_grid()

@@ -271,10 +271,16 @@ def _io(parser: argparse.ArgumentParser, out: str = "out", quiet: bool = True) -
         parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's errors as one line, like every other error of the command line (exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {message} (see: {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m scenarios",
-                                description="Co-simulate the HydroServo FMU scenarios with FMPy.")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="python -m scenarios", description="Co-simulate the HydroServo FMU scenarios with FMPy.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     pl = sub.add_parser("list", help="every scenario with its settable parameters",
                         description="List every scenario with a one-line description and its settable "
                                     "parameters (units, defaults).")
