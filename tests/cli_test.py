@@ -137,3 +137,42 @@ def test_progress_in_a_log_is_plain_lines_and_tqdm_in_a_terminal():
     for i in range(1, 101):
         bar(i / 100)
     assert "\r" in tty.getvalue() and "100%" in tty.getvalue()      # tqdm's bar, redrawn in place
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--sample", "reference=uniform(60,5)", "--runs", "5"], "uniform(a,b) needs a <= b"),
+    (["--sample", "reference=normal(50,-1)", "--runs", "5"], "needs sigma >= 0"),
+    (["--sample", "reference=normal(50,inf)", "--runs", "5"], "finite numbers"),
+    (["--sample", "reference=uniform(nan,1)", "--runs", "5"], "finite numbers"),
+    (["--sample", "controller=choice()", "--runs", "5"], "choice needs at least one option"),
+    (["--sample", "reference=rel(-2)", "--runs", "5"], "rel(f) needs 0 <= f < 1"),
+    (["--sample", "reference=uniform(5,60)", "--runs", "-5"], "--runs -5: must be a whole number >= 1"),
+    (["--sample", "reference=uniform(5,60)", "--runs", "1000000000"], "more than the limit of 1,000,000 points"),
+    (["--sample", "reference=uniform(5,60)", "--runs", "5", "--seed", "-1"], "--seed -1"),
+    (["--sample", "servovalve.nonexistent=rel(0.2)", "--runs", "5"], "servovalve has no parameter 'nonexistent'"),
+    (["--grid", "reference=5:60:3", "--scheduler", "notaurl"], "expected an address like tcp://host:8786"),
+    (["--grid", "reference=5:60:3", "--workers", "-1"], "--workers -1: must be a whole number from 1"),
+    (["--grid", "reference=5:60:3", "--grid", "reference=1:2:2"], "reference is given twice"),
+    (["--grid", "reference=5:60:1000000000"], "more than the limit of 1,000,000 points"),
+    (["--grid", "reference=5:60:1000", "--grid", "load_torque=0:1:1000", "--grid", "load_on=0:1:1000"],
+     "the grid (1000 x 1000 x 1000) gives 1,000,000,000 points"),
+    (["--grid", "reference=5:60:30", "--max-points", "10"], "more than the limit of 10 points"),
+    (["--study", "kim_robustness", "--runs", "-1"], "--runs -1: must be a whole number >= 1"),
+    (["--study", "cho_kp", "--runs", "5"], "--runs applies to --study kim_robustness only"),
+    (["--sample", "reference=uniform(5,60)", "--runs", "x"], "invalid int value: 'x'"),
+])
+def test_bad_study_definitions_are_one_line_before_anything_starts(fmu_dir, tmp_path, capsys, args, text):
+    """Each refused with exit 2 and one line naming the mistake (they ended as internal errors, ran a study of
+    runs that all failed, waited 31 s or allocated 7 GiB); nothing is written into --out."""
+    from scenarios.tools.cli import main
+
+    argv = ["sweep", *([] if "--study" in args else ["velocity_step"]), *args, "--fmus", str(fmu_dir), "--out",
+            str(tmp_path / "out"), "--quiet"]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and text in err, err
+    assert len(err.strip().splitlines()) == 1 and "internal error" not in err
+    assert not (tmp_path / "out").exists()

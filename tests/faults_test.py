@@ -139,7 +139,8 @@ def fault_sweep_then_resume(fmu_dir, out: Path, sig: int, group: bool, after_run
             time.sleep(0.5)
     elif proc.returncode == 130:
         line = one_line(err)
-        assert "run the same command again to resume" in line, line
+        assert ("run the same command again to resume" in line
+                or "after every run of the study had finished" in line), line
     else:
         assert proc.returncode == 0, err             # it finished before the signal
     assert_every_file_whole(out, temporaries_allowed=killed)
@@ -345,11 +346,21 @@ def _fuzz_args(rng: random.Random) -> list[str]:
     keys = ["reference", "load_torque", "stop_time", "servovalve.time_constant", "servovalve.nonexistent",
             "motor.rotor_inertia", "controller", "nope", "step_size", ""]
     nums = ["5", "60", "-1", "0", "1e6", "nan", "inf", "-inf", "1e-9", "x", "", "3", "1000000000", "0.5", ".05"]
+    good = {"reference": ["5", "30", "60"], "load_torque": ["0", "1", "5"], "stop_time": ["0.01", "0.02"],
+            "servovalve.time_constant": ["0.2", "0.3"], "motor.rotor_inertia": ["0.01", "0.02"],
+            "step_size": ["1e-4"]}
+    valid = rng.random() < 0.4                     # a definition built to pass, then perhaps one thing spoilt
 
-    def num():
-        return rng.choice(nums)
+    def key():
+        return rng.choice(sorted(good)) if valid else rng.choice(keys)
 
-    def dist():
+    def num(k=None):
+        return rng.choice(good[k]) if valid and k in good else rng.choice(nums)
+
+    def dist(k):
+        if valid:
+            return rng.choice([f"uniform({num(k)},{num(k)})".replace("(60,5)", "(5,60)"), "rel(0.2)",
+                               f"normal({num(k)},0.001)"])
         kind = rng.choice(["uniform", "normal", "rel", "choice", "lognormal", ""])
         if kind == "choice":
             return f"choice({'|'.join(rng.choice(['taylor', 'x', '', '1']) for _ in range(rng.randint(0, 3)))})"
@@ -357,22 +368,26 @@ def _fuzz_args(rng: random.Random) -> list[str]:
         return f"{kind}({','.join(num() for _ in range(n))})"
 
     args = []
-    if rng.random() < 0.5:
-        for _ in range(rng.randint(1, 3)):
-            spec = ":".join(num() for _ in range(rng.choice([2, 3, 3, 3, 4])))
+    grid = rng.random() < 0.5
+    used = rng.sample(sorted(good), 3) if valid else [key() for _ in range(3)]
+    for k in used[:rng.randint(1, 3)]:
+        if grid:
+            spec = ":".join([num(k), num(k), rng.choice(["1", "2", "3"]) if valid else num()][:rng.choice([2, 3, 3, 3,
+                                                                                                        4])])
             if rng.random() < 0.2:
                 spec += ":log"
-            args += ["--grid", f"{rng.choice(keys)}={spec}"]
-    else:
-        for _ in range(rng.randint(1, 3)):
-            args += ["--sample", f"{rng.choice(keys)}={dist()}"]
-    for opt, p in (("--runs", 0.8), ("--seed", 0.3), ("--workers", 0.3), ("--set", 0.4), ("--scheduler", 0.1),
-                   ("--max-points", 0.1)):
+            args += ["--grid", f"{k}={spec}"]
+        else:
+            args += ["--sample", f"{k}={dist(k)}"]
+    for opt, p in (("--runs", 0.8 if not grid else 0.1), ("--seed", 0.3), ("--workers", 0.3), ("--set", 0.2),
+                   ("--scheduler", 0.05), ("--max-points", 0.1)):
         if rng.random() < p:
             if opt == "--set":
-                args += [opt, f"{rng.choice(keys)}={num()}"]
+                args += [opt, f"{key()}={num()}"]
             elif opt == "--scheduler":
-                args += [opt, rng.choice(["notaurl", "tcp://", "tcp://host:99999", "tcp://127.0.0.1:9", "::"])]
+                args += [opt, rng.choice(["notaurl", "tcp://", "tcp://host:99999", "::"])]
+            elif valid and opt != "--max-points":
+                args += [opt, rng.choice(["1", "2", "7"])]
             else:
                 args += [opt, rng.choice(["-5", "0", "1", "7", "1000000000", "x", "2.5"])]
     return args
@@ -411,7 +426,7 @@ def fuzz(n: int, seed: int, fmu_dir, tmp_path, monkeypatch, capsys) -> dict:
 
 def test_fuzzed_study_definitions_end_in_one_line(fmu_dir, tmp_path, monkeypatch, capsys):
     res = fuzz(40, 20, fmu_dir, tmp_path, monkeypatch, capsys)
-    assert res["codes"].get(2, 0) > 20
+    assert res["codes"].get(2, 0) > 10 and res["started"] > 5, res
 
 
 # --- everything (slow) ---------------------------------------------------------------------------------------------

@@ -198,3 +198,53 @@ def test_ten_thousand_short_runs(fmu_dir, tmp_path):
     assert res.failed == 0 and res.new_runs == 10_000
     assert len(index_rows(tmp_path)) == 10_000
     assert res.worker_rss_mb and all(b - a < 10.0 for a, b in res.worker_rss_mb.values()), res.memory_line()
+
+
+@pytest.mark.parametrize("grid, sets, text", [
+    ("stop_time=0.01:1e4:2", [], "1 of 2 points would fail before running; the first, point 2 (stop_time=10000)"),
+    ("servovalve.nonexistent=1:2:6", [], "6 of 6 points would fail before running; the first, point 1"),
+    ("reference=5:60:6", ["--set", "stop_time=1e6"], "exceeds the limit of 10,000,000 steps per run"),
+    ("reference=5:60:4", ["--output", "motor.nope"], "has no output"),
+])
+def test_every_point_is_checked_before_a_cluster_starts(fmu_dir, tmp_path, grid, sets, text):
+    """A bad point anywhere in the study (not only the first) is refused as `run` refuses it, with its reason,
+    before any worker starts (these started a cluster and failed every run, saying only "6 failed")."""
+    import subprocess
+    import sys
+    import time
+
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "scenarios", "sweep", "velocity_step", "--grid", grid, *sets,
+                          "--fmus", str(fmu_dir), "--out", str(tmp_path), "--quiet"], capture_output=True, text=True,
+                         timeout=120)
+    took = time.perf_counter() - t0
+    assert out.returncode == 2 and text in out.stderr, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "runs").exists()
+    print(f"refused in {took:.2f} s")
+
+
+@pytest.mark.slow
+def test_a_port_that_never_speaks_dask_is_one_line_within_the_timeout(fmu_dir, tmp_path):
+    """A scheduler address whose port accepts the connection but never answers (it hung for more than 75 s)."""
+    import socket
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from scenarios.tools.sweep import SCHEDULER_TIMEOUT_S
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held = []
+    threading.Thread(target=lambda: [held.append(server.accept()) for _ in range(8)], daemon=True).start()
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "scenarios", "sweep", "force_step", "--grid", "amplitude=1:2:2",
+                          "--scheduler", f"tcp://127.0.0.1:{server.getsockname()[1]}", "--fmus", str(fmu_dir),
+                          "--out", str(tmp_path), "--quiet"], capture_output=True, text=True, timeout=120)
+    took = time.perf_counter() - t0
+    server.close()
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "cannot reach the Dask scheduler" in out.stderr and took < SCHEDULER_TIMEOUT_S + 8, (took, out.stderr)

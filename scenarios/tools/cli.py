@@ -216,7 +216,10 @@ def cmd_sweep(args) -> int:
         fn = STUDIES[args.study]
         extra = {"runs": args.runs} if args.runs is not None else {}
         out = _writable(args.out)
-        print(fn(out, **extra, **common))
+        with files.StopFlag() as stop:           # the study's own analysis after the sweep: stopped at its end
+            text = fn(out, **extra, **common)
+        _finished_anyway(stop, out)
+        print(text)
         return 0
     if not args.name:
         raise ScenarioError("sweep needs a scenario name or --study")
@@ -243,9 +246,18 @@ def cmd_sweep(args) -> int:
         raise ScenarioError("sweep needs --grid or --sample")
     points = [dict(base, **p) for p in points]
     out = _writable(args.out)
-    result = run_sweep(args.name, points, out, max_points=args.max_points, **common)
-    print(summarize(result, kind))
+    with files.StopFlag() as stop:               # a signal after the runs (index, summary, plots): at the end
+        result = run_sweep(args.name, points, out, max_points=args.max_points, **common)
+        text = summarize(result, kind)
+    _finished_anyway(stop, out)
+    print(text)
     return 1 if result.failed else 0
+
+
+def _finished_anyway(stop, out: Path) -> None:
+    if stop.pressed:
+        raise files.Interrupted(f"interrupted ({stop.name}) after every run of the study had finished; they are all "
+                                f"in {out}, and the same command again only writes the summary")
 
 
 def cmd_bench(args) -> int:
