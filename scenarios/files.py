@@ -50,9 +50,16 @@ def _env_fault(path: Path) -> None:
 _WRITES = 0
 
 
-def prepare(path: Path, write: Callable[[Path], None]) -> Path:
-    """Write ``path``'s new content to a temporary of its own with ``write(tmp)`` and fsync it; return the
-    temporary (not yet in place: :func:`commit` it, alone or together with others)."""
+#: ``HYDROSERVO_FSYNC=0`` skips the fsync (a disk where it is slow; a kill still loses nothing, an OS crash may)
+FSYNC = os.environ.get("HYDROSERVO_FSYNC", "1") != "0"
+
+
+def prepare(path: Path, write: Callable[[Path], None], sync: bool = True) -> Path:
+    """Write ``path``'s new content to a temporary of its own with ``write(tmp)`` and (``sync``) fsync it;
+    return the temporary (not yet in place: :func:`commit` it, alone or together with others).
+
+    Without ``sync`` the file survives a killed process (the data are in the page cache) but perhaps not an OS
+    crash; a sweep syncs only each run's record and checks the others on resume."""
     path = Path(path)
     tmp = temp_name(path)
     try:
@@ -60,11 +67,12 @@ def prepare(path: Path, write: Callable[[Path], None]) -> Path:
         if BEFORE_WRITE is not None:
             BEFORE_WRITE(path)
         write(tmp)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        if sync and FSYNC:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
     except OSError as exc:
         _remove(tmp)
         raise WriteError(exc.errno, exc.strerror or str(exc), str(path)) from None
@@ -92,10 +100,10 @@ def _remove(p: Path) -> None:
         pass
 
 
-def write_text(path: Path, text: str) -> None:
+def write_text(path: Path, text: str, sync: bool = True) -> None:
     """``path`` with ``text``, complete or not at all."""
     path = Path(path)
-    tmp = prepare(path, lambda t: t.write_text(text))
+    tmp = prepare(path, lambda t: t.write_text(text), sync)
     os.replace(tmp, path)
 
 

@@ -84,7 +84,7 @@ def assert_index_is_the_finished_runs(out: Path, exact: bool = True) -> set[str]
             assert set(ids) == finished, f"index.{kind}: {len(set(ids) ^ finished)} runs differ from runs/"
         else:
             assert set(ids) <= finished, f"index.{kind} lists runs that are not in runs/"
-    if exact:
+    if exact and (finished or got):                  # (a sweep stopped before it began writes nothing)
         assert set(got) == {"jsonl", "csv", "parquet"}, got.keys()
     return finished
 
@@ -139,8 +139,9 @@ def fault_sweep_then_resume(fmu_dir, out: Path, sig: int, group: bool, after_run
             time.sleep(0.5)
     elif proc.returncode == 130:
         line = one_line(err)
-        assert ("run the same command again to resume" in line
-                or "after every run of the study had finished" in line), line
+        assert ("run the same command again to resume" in line            # mid-study
+                or "after every run of the study had finished" in line      # in its summary
+                or line == "error: interrupted"), line                      # before main() ran
     else:
         assert proc.returncode == 0, err             # it finished before the signal
     assert_every_file_whole(out, temporaries_allowed=killed)
@@ -440,14 +441,14 @@ def test_fuzz_of_study_definitions_full(fmu_dir, tmp_path, monkeypatch, capsys):
 @pytest.mark.parametrize("sig,group", [(signal.SIGKILL, False), (signal.SIGKILL, True), (signal.SIGINT, True),
                                        (signal.SIGINT, False), (signal.SIGTERM, True), (signal.SIGTERM, False)])
 def test_sweep_signals_at_random_moments(fmu_dir, tmp_path, sig, group):
-    """Each signal at four seeded random moments (from the cluster's start to the study's end) of a sweep of 60
+    """Each signal at four seeded random moments (from the cluster's start to the study's end) of a sweep of 120
     runs, each followed by a resume; the lines the index lacked after a kill are printed."""
     rng = random.Random(hash((int(sig), group)) & 0xFFFF)
     report = []
     for k in range(4):
         out = tmp_path / f"o{k}"
-        res = fault_sweep_then_resume(fmu_dir, out, sig, group, after_runs=rng.choice([0, 5, 20, 40]),
-                                      extra_s=rng.uniform(0, 1.5), n=60)
+        res = fault_sweep_then_resume(fmu_dir, out, sig, group, after_runs=rng.choice([0, 10, 40, 80]),
+                                      extra_s=rng.uniform(0, 1.0), n=120)
         report.append(res)
     print(f"{signal.Signals(sig).name} {'group' if group else 'client'}: "
           + "; ".join(f"{r['finished']} finished, index.jsonl lacked {r['jsonl_missing']}" for r in report))

@@ -76,6 +76,8 @@ def test_small_sweep_resume_and_failure(fmu_dir, tmp_path, client):
     rows = {r["id"]: r for r in index_rows(tmp_path)}
     bad = rows[run_id("force_step", points[2])]
     assert bad["status"] == "failed" and "spool_mass = 0 kg" in bad["error"]
+    from scenarios.tools.sweep import summarize
+    assert "first failure" in summarize(res, "grid") and "spool_mass = 0 kg" in summarize(res, "grid")
     for p in (points[0], points[1], points[3]):
         rid = run_id("force_step", p)
         assert rows[rid]["status"] == "ok"

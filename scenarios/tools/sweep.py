@@ -422,12 +422,19 @@ def load_records(out: Path, warn: Callable[[str], None] | None = None) -> dict[s
             warn(f"skipping {f}: {why}; its run will be done again")
             continue
         if rec["status"] == "ok":
-            if not (runs / f"{stem}.csv").exists():
-                continue
+            if not all(_nonempty(runs / f"{stem}{ext}") for ext in (".csv", ".meta.json")):
+                continue                     # its signals were deleted, or lost in an OS crash: run it again
             found[stem] = rec
         elif found.get(stem, {}).get("status") != "ok":
             found[stem] = rec
     return found
+
+
+def _nonempty(path: Path) -> bool:
+    try:
+        return path.stat().st_size > 0
+    except OSError:
+        return False
 
 
 def _warn(text: str) -> None:
@@ -510,8 +517,10 @@ class _Writer:
         # its file and the index
         text = json.dumps(rec, default=float)
         if rec["status"] == "ok":
-            files.write_text(self.runs / f"{rid}.csv", res["csv"])
-            files.write_text(self.runs / f"{rid}.meta.json", json.dumps(res["meta"], default=float))
+            # one fsync per run, the record's (3 cost 2.8 ms of the client's time per run here); the signals are
+            # checked for on resume, so an OS crash that loses them reruns the run
+            files.write_text(self.runs / f"{rid}.csv", res["csv"], sync=False)
+            files.write_text(self.runs / f"{rid}.meta.json", json.dumps(res["meta"], default=float), sync=False)
             files.write_text(self.runs / f"{rid}.json", text)      # last: a run counts as done from here
             try:
                 (self.runs / f"{rid}.failed.json").unlink()      # an earlier failure of the same run
@@ -1049,6 +1058,10 @@ def summarize(result: SweepResult, kind: str) -> str:
     ok = [r for r in result.records if r["status"] == "ok"]
     lines = [f"{len(result.records)} runs: {len(ok)} ok, {result.failed} failed, {result.skipped} already done; "
              f"{result.new_runs} new in {result.wall_s:.1f} s = {result.runs_per_s:.2f} runs/s", result.memory_line()]
+    bad = [r for r in result.records if r["status"] != "ok"]
+    if bad:
+        lines.insert(1, f"first failure, {bad[0]['id']} ({_describe(bad[0]['settings'])}): {bad[0].get('error', '')} "
+                        f"(every failure's reason is in {result.out / 'index.csv'})")
     if not ok:
         return "\n".join(lines)
     mkeys = sorted({k for r in ok for k in r["metrics"]})
