@@ -147,20 +147,32 @@ class StopFlag:
     def __init__(self, signals: tuple[int, ...] | None = None):
         if signals is not None:
             self.SIGNALS = tuple(signals)
-        self.pressed = False
-        self.signum: int | None = None
+        self._pressed = False
+        self._signum: int | None = None
+        self._outer: StopFlag | None = None
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> "StopFlag":
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
-                self._previous[s] = signal.signal(s, self._press)
+                self._previous[s] = prev = signal.signal(s, self._press)
+                owner = getattr(prev, "__self__", None)
+                if isinstance(owner, StopFlag):
+                    self._outer = owner          # nested: a signal the outer flag took counts here too
         return self
+
+    @property
+    def pressed(self) -> bool:
+        return self._pressed or (self._outer is not None and self._outer.pressed)
+
+    @property
+    def signum(self) -> int | None:
+        return self._signum if self._pressed else (self._outer.signum if self._outer is not None else None)
 
     def _press(self, signum, frame) -> None:
         if self.pressed:
             raise KeyboardInterrupt
-        self.pressed, self.signum = True, signum
+        self._pressed, self._signum = True, signum
 
     @property
     def name(self) -> str:

@@ -947,6 +947,8 @@ def _run_todo(name, todo, out, workers, scheduler, progress, client, blobs, reco
     t0 = time.perf_counter()
     with files.StopFlag() as stop:
         try:
+            if stop.pressed:                     # a signal while the folder was read (an outer flag took it)
+                raise KeyboardInterrupt
             if own:
                 try:
                     client, cluster = make_client(workers, scheduler)
