@@ -52,6 +52,10 @@ def check_fuzz(infos, n_ops: int) -> list[str]:
         problems += [f"{lab} gave {st}" for lab, st, _ in r.get("calls", [])[:5]]     # only non-OK are kept
         reads = r.get("reads", [])
         for k, ((hist, got), want) in enumerate(zip(reads, rr.get("replayed", []))):
+            if got is None or want is None:
+                problems.append(f"read {k} after {len(hist) - 1} events ({hist[-3:]}) failed "
+                                f"{'in the script' if got is None else 'in the replay'}")
+                break
             if not spec.same(got, want):
                 problems.append(f"read {k} after {len(hist) - 1} events ({hist[-3:]}) differs from a fresh "
                                 f"process: {got[:3]} vs {want[:3]}")
