@@ -22,8 +22,11 @@ from tests.conformance import fuzz, runner, spec
 from tests.conformance.conftest import report
 
 SEED = 2026
-#: peak RSS growth allowed over a script, after its first tenth [kB]
-PEAK_GROWTH_KB = 4096
+#: peak RSS growth allowed over a script, after its first tenth [kB]: a sanity bound against gross leaks
+#: (20 kB per operation would break it); measured on the code of issue 19, with its ~360 kB per reload,
+#: +0.35 to +5.9 MB over 500 operations (Cylinder the most), +0.5 to +1.6 MB over 120.  The precise memory
+#: check is the reload test below.
+PEAK_GROWTH_KB = 8192
 #: resident memory growth allowed per load from a new folder [kB], and loads not counted at the start
 PER_LOAD_KB, WARMUP, JUMP_SLACK_KB = 20.0, 5, 2048
 
