@@ -13,8 +13,10 @@ A case (JSON object):
   ``id``, ``edition`` (2 or 3), ``dir`` (the extracted FMU), ``model`` (model identifier), ``token`` (GUID /
   instantiation token), ``vars`` ({"params": [[vr, value]...], "inputs": [[vr, value]...], "outputs": [vr...],
   "independent": vr or null}), ``state`` (instantiated | init | step | terminated | error), ``name``
-  (instance name), ``ops`` (list of operations, see :func:`run_op`), ``probe`` (bool: afterwards reset the
-  instance and run :data:`PROBE_STEPS` steps; the outputs must equal a fresh process's).
+  (instance name), ``ops`` (list of operations, see ``ops.OPS``), ``probe`` (bool: afterwards reset the
+  instance and run :data:`PROBE_STEPS` steps; the outputs must equal a fresh process's), ``bad_param``
+  ([vr, value] refused at exit from initialisation: how the error state is reached without inputs), and
+  ``kind`` (call | fresh | instantiate | fuzz | replay | reload: see ``ops.run_case``).
 """
 from __future__ import annotations
 
