@@ -28,6 +28,10 @@ The tables below are transcribed from the standards, not from our code:
   fmi3InstantiateModelExchange / ScheduledExecution are "allowed ... only if modelDescription.xml includes"
   that element (ours do not: the FMU must refuse, NULL).
 
+(The FMI 3.0 sentences are quoted from the standard's source text; the FMI 2.0 table is transcribed from the
+2.0.x document, whose text was not at hand in searchable form: check a disagreement against its table
+in section 4.2.4 before changing code.)
+
 The interpretation taken where the text leaves room:
 
 * A call that is not allowed in a state, or that needs a capability the modelDescription does not declare
