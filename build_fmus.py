@@ -207,7 +207,7 @@ def c_string(text: str) -> str:
 
 
 def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tuple[str, str]:
-    """The per-FMU header of the guard (variable kinds by value reference, GUID, SONAME, build libpython)
+    """The per-FMU header of the guard (variable kinds by value reference, SONAME, build libpython)
     and its SONAME: the hash of everything the compiled guard is made of, so that two copies of one FMU
     build share one core in a process and two different builds never do."""
     import hashlib
@@ -225,9 +225,7 @@ def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tu
     if kinds and max(kinds) > 100_000:
         raise GuardBuildError(f"value reference {max(kinds)} is too large for the guard's variable table")
     table = [kinds.get(vr, 0) for vr in range(max(kinds) + 1)] if kinds else [0]
-    guid = root.get("guid" if fmi == 2 else "instantiationToken", "")
     body = (f'#define HS_VAR_KINDS {{{", ".join(map(str, table))}}}\n'
-            f'#define HS_GUID {c_string(guid)}\n'
             f'#define HS_BUILD_LIBPYTHON {c_string(build_libpython())}\n')
     source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
     digest = hashlib.sha256()

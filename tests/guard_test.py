@@ -132,3 +132,14 @@ def test_calls_after_python_is_finalised_are_refused(fmu_dir, tmp_path):
                          timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "terminate -> 3" in out.stdout and "freed instance" in out.stdout
+
+
+@EDITIONS
+def test_the_host_start_time_reaches_the_fmu(fmu_dir, fmi):
+    """pythonfmu3 drops fmi3EnterInitializationMode's startTime (an FMI 3.0 FMU started at t = 0 whatever the
+    host said); the guard hands it over through the independent variable, so both editions agree."""
+    import fmpy
+
+    r = fmpy.simulate_fmu(str(edition(fmu_dir, fmi) / "SignalSource.fmu"), start_time=0.5, stop_time=0.52,
+                          output_interval=0.01, start_values=dict(kind=1, time=0.3, initial=0.0, final=50.0))
+    assert r["time"][0] == 0.5 and list(r["y"]) == [50.0, 50.0, 50.0]

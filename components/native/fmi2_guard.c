@@ -7,7 +7,7 @@
  * pythonfmu's library next to it as pythonfmu-export.so, forwards every call and
  *   - answers each call by the FMI 2.0 co-simulation state machine (guard_common.h: one table of masks):
  *     a call outside its states, a value reference that names no variable, a variable that may not be set
- *     now, a NULL where the standard wants a pointer, a wrong GUID: fmi2Error with a logged reason, nothing
+ *     now, a NULL where the standard wants a pointer: fmi2Error with a logged reason, nothing
  *     forwarded, the instance unchanged;
  *   - reports a failed call as fmi2Error (pythonfmu returned fmi2Fatal/fmi2Error, or the FMU logged an
  *     error during it: the adapters report bad input that way, without an exception, so Python stays
@@ -40,9 +40,6 @@
 #include "fmi2Functions.h"
 #include "guard_common.h"
 
-#ifndef HS_GUID
-#define HS_GUID ""
-#endif
 
 typedef struct Guard {
     GuardBase b;
@@ -262,10 +259,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!functions) return NULL;
     if (!name_ok(instanceName)) { refuse_instantiate(functions, instanceName, "fmi2Instantiate: the instance name is NULL or empty"); return NULL; }
     if (fmuType != fmi2CoSimulation) { refuse_instantiate(functions, instanceName, "fmi2Instantiate: this FMU is co-simulation only"); return NULL; }
-    if (!fmuGUID || (*HS_GUID && strcmp(fmuGUID, HS_GUID) != 0)) {
-        refuse_instantiate(functions, instanceName, "fmi2Instantiate: the GUID is not this FMU's (modelDescription.xml)");
-        return NULL;
-    }
+    /* the GUID is not compared with the build's: an exported copy of the FMU carries a GUID of its own
+       (libcosim keeps one extraction per GUID) and runs the same binary */
+    if (!fmuGUID) { refuse_instantiate(functions, instanceName, "fmi2Instantiate: the GUID is NULL"); return NULL; }
     if (!fmuResourceLocation || !*fmuResourceLocation) {
         refuse_instantiate(functions, instanceName, "fmi2Instantiate: fmuResourceLocation is NULL or empty (this FMU needs its resources)");
         return NULL;

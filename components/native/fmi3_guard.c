@@ -10,8 +10,7 @@
  * as pythonfmu3-export.so, does for FMI 3.0 what fmi2_guard.c does for FMI 2.0, with the same table of
  * allowed calls and the same checks (guard_common.h):
  *   - a call outside its states, a bad value reference, a variable that may not be set now, nValues that
- *     differ from nValueReferences (all variables are scalars), a NULL where a pointer is required, a wrong
- *     instantiation token: fmi3Error with a logged reason, nothing forwarded, the instance unchanged;
+ *     differ from nValueReferences (all variables are scalars), a NULL where a pointer is required: fmi3Error with a logged reason, nothing forwarded, the instance unchanged;
  *   - every function a co-simulation instance of this FMU does not support (Model Exchange, Scheduled
  *     Execution, event mode, clocks, configuration mode, derivatives, dependencies, types other than
  *     Float64) answers fmi3Error here, without reaching pythonfmu3, and leaves the instance usable;
@@ -32,9 +31,6 @@
 #include "fmi3Functions.h"
 #include "guard_common.h"
 
-#ifndef HS_GUID
-#define HS_GUID ""
-#endif
 
 typedef struct Guard {
     GuardBase b;
@@ -240,9 +236,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)intermediateUpdate;
     if (!name_ok(instanceName))
         return refuse_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: the instance name is NULL or empty");
-    if (!instantiationToken || (*HS_GUID && strcmp(instantiationToken, HS_GUID) != 0))
-        return refuse_instantiate(instanceEnvironment, logMessage,
-                                  "fmi3InstantiateCoSimulation: the instantiation token is not this FMU's (modelDescription.xml)");
+    if (!instantiationToken)   /* not compared with the build's: an exported copy carries a token of its own */
+        return refuse_instantiate(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation: the instantiation token is NULL");
     if (!resourcePath || !*resourcePath)
         return refuse_instantiate(instanceEnvironment, logMessage,
                                   "fmi3InstantiateCoSimulation: resourcePath is NULL or empty (this FMU needs its resources)");
@@ -343,7 +338,15 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     BEGIN("fmi3EnterInitializationMode", MASK_ENTER_INIT)
     fmi3Status s = FINISH("fmi3EnterInitializationMode",
                           p_fmi3EnterInitializationMode(G->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
-    if (s <= fmi3Warning) G->b.state = ST_INIT;
+    if (s > fmi3Warning) return s;
+    /* pythonfmu3 drops startTime: hand it to the FMU through its independent variable (value reference 0,
+       which hosts may not set), so that an FMU starts at the host's time as the FMI 2.0 edition does */
+    if (N_VARS > 0 && VAR_KINDS[0] == VK_INDEPENDENT) {
+        const fmi3ValueReference vr0 = 0;
+        s = FINISH("fmi3EnterInitializationMode", p_fmi3SetFloat64(G->inner, &vr0, 1, &startTime, 1));
+        if (s > fmi3Warning) return s;
+    }
+    G->b.state = ST_INIT;
     return s;
 }
 
