@@ -526,3 +526,18 @@ print(len(ft.assert_index_is_the_finished_runs(out, exact=False)))
     line = one_line(err)
     assert "No space left on device" in line and f"cannot write {out}" in line, line
     assert res.stdout.strip().splitlines()[-1].isdigit(), res.stderr
+
+
+def test_writers_of_one_file_never_share_a_temporary(tmp_path):
+    """Two processes writing the same result file 1,000 times each (two sweeps' index.csv.tmp collided: 486 of
+    6,000 writes failed): every write succeeds and the file is always one writer's whole text."""
+    code = ("import importlib.util, sys; from pathlib import Path\n"       # files.py alone: no numpy to import
+            f"spec = importlib.util.spec_from_file_location('f', {str(ROOT / 'scenarios' / 'files.py')!r})\n"
+            "files = importlib.util.module_from_spec(spec); spec.loader.exec_module(files)\n"
+            "for i in range(1000): files.write_text(Path(sys.argv[1]), (sys.argv[2] + '\\n') * 500, sync=False)\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "index.csv"), tag], cwd=ROOT,
+                              stderr=subprocess.PIPE, text=True) for tag in ("a,b", "c,d")]
+    errs = [p.communicate(timeout=120)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errs
+    assert (tmp_path / "index.csv").read_text() in {("a,b\n") * 500, ("c,d\n") * 500}
+    assert list(tmp_path.iterdir()) == [tmp_path / "index.csv"]
