@@ -191,7 +191,13 @@ def test_ctrl_c_during_run_keeps_the_rows_and_marks_the_meta(fmu_dir, tmp_path):
     of the rows so far, the meta saying "interrupted"."""
     proc = popen("run", "velocity_step", "--set", "stop_time=20", "--set", "step_size=1e-4", "--fmus", fmu_dir,
                  "--out", tmp_path, "--quiet")
-    time.sleep(2.0)
+    deadline = time.time() + 60                      # until its FMUs' binaries are loaded (a loaded machine
+    while time.time() < deadline and proc.poll() is None:     # can take seconds to import numpy)
+        maps = Path(f"/proc/{proc.pid}/maps")
+        if maps.exists() and "binaries" in maps.read_text():
+            break
+        time.sleep(0.05)
+    time.sleep(1.0)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
