@@ -311,10 +311,10 @@ def test_an_importer_that_extracts_by_file_name_runs_the_export(fmu_dir, tmp_pat
     """FMPy's SSP runner, applying no bindings (the FMU copies' own start values), on the export flattened
     as such an importer extracts it: our result (it drove the valve with a -20 kV ramp, the load's force
     source in place of the command's)."""
-    name = "cavitation_overrunning_load"
-    rs, r = ours(name, {}, fmu_dir)
+    name, over = "cavitation_overrunning_load", dict(stop_time=0.06)   # the pull builds up from 0.05 to 0.052 s
+    rs, r = ours(name, over, fmu_dir)
     e = rs.experiment
-    flat = _flattened(export_ssp(name, tmp_path, {}, fmu_dir), tmp_path / "flat.ssp")
+    flat = _flattened(export_ssp(name, tmp_path, over, fmu_dir), tmp_path / "flat.ssp")
     theirs = run_fmpy_ssp(flat, e.step_size, e.stop_time, e.headline, bindings=False)
     errs = compare(r.signals, theirs, e.headline)
     assert max(errs.values()) < 0.01, errs
@@ -326,11 +326,11 @@ def test_libcosim_runs_the_cavitation_export_within_its_jacobi_bound(fmu_dir, tm
     pytest.importorskip("libcosimpy", reason="libcosimpy (DNV libcosim) is not installed")
     from .accuracy_test import JACOBI_BOUNDS
 
-    name = "cavitation_overrunning_load"
-    rs, r = ours(name, {}, fmu_dir)
-    _, jacobi = ours(name, {"order": "jacobi"}, fmu_dir)
+    name, over = "cavitation_overrunning_load", dict(stop_time=0.06)   # the pull builds up from 0.05 to 0.052 s
+    rs, r = ours(name, over, fmu_dir)
+    _, jacobi = ours(name, dict(over, order="jacobi"), fmu_dir)
     e = rs.experiment
-    theirs = run_libcosim(export_ssp(name, tmp_path, {}, fmu_dir), e.step_size, e.stop_time, e.headline)
+    theirs = run_libcosim(export_ssp(name, tmp_path, over, fmu_dir), e.step_size, e.stop_time, e.headline)
     assert theirs["time"][-1] == pytest.approx(e.stop_time)        # the last step is recorded
     assert max(compare(r.signals, theirs, e.headline).values()) <= JACOBI_BOUNDS[name]
     assert max(compare(jacobi.signals, theirs, e.headline).values()) < 1e-6
