@@ -205,7 +205,9 @@ def test_a_bad_parameter_read_in_initialisation_mode_still_fails_cleanly_at_exit
 @EDITIONS
 def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
     """A state taken before the exit (nothing built yet) can be taken and set again: set into a running
-    instance it leaves it as its exit would have, with the state's parameters and inputs."""
+    instance it brings the instance back to initialisation mode (an FMU state includes the mode it was taken
+    in, as in the Modelica Association's Reference-FMUs), and the exit then leaves it as the first exit would
+    have, with the state's parameters and inputs."""
     folder = _folder(fmu_dir, fmi)
     s, vr = open_slave(folder, "Servovalve", "early")
     f = calls(s)
@@ -217,6 +219,7 @@ def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
     for n in range(5):
         s.doStep(n * H, H)
     f.set_state(early)
+    s.exitInitializationMode()
     got = _run(s, vr, "Servovalve", 0, 10)
     ref, _ = open_slave(folder, "Servovalve", "ref")
     initialise(ref, vr, {"time_constant": 0.05}, {"u": 2.0})
@@ -228,8 +231,8 @@ def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
 @EDITIONS
 def test_a_running_state_restored_in_initialisation_mode_stands_after_the_exit(fmu_dir, fmi):
     """A state taken after 5 steps, set into the same instance after fmiReset while it is in initialisation
-    mode (with other parameters set there): after the exit the instance goes on from the state, as the
-    instance it was taken from."""
+    mode (with other parameters set there): the instance is in step mode again (the mode the state was taken
+    in) and goes on from the state, as the instance it was taken from; an exit is then refused."""
     folder = _folder(fmu_dir, fmi)
     s, vr = open_slave(folder, "Servovalve", "again")
     ref, _ = open_slave(folder, "Servovalve", "ref")
@@ -243,7 +246,10 @@ def test_a_running_state_restored_in_initialisation_mode_stands_after_the_exit(f
     f.set([vr["time_constant"], vr["u"]], [0.24, -1.0])
     f.set_state(state)
     assert f.get([vr["x_v"]]) == calls(ref).get([vr["x_v"]])
-    s.exitInitializationMode()
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        s.exitInitializationMode()
     assert _run(s, vr, "Servovalve", 5, 15) == _run(ref, vr, "Servovalve", 5, 15)
     f.free_state(state)
     _close(s, ref)
