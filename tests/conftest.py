@@ -18,3 +18,12 @@ def fmu_dir(tmp_path_factory) -> Path:
     dest = tmp_path_factory.mktemp("fmus")
     assert build_fmus.main(["--dest", str(dest), "--quiet"]) == 0
     return dest
+
+
+@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
+def edition(request, fmu_dir):
+    """Both editions of the FMUs, one after the other: ``edition.fmi`` (2 or 3) and ``edition.dir``, the folder
+    of that edition's nine FMUs (FMI 2.0 in ``fmu_dir``, FMI 3.0 in ``fmu_dir/fmi3``)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(fmi=request.param, dir=fmu_dir / "fmi3" if request.param == 3 else fmu_dir)
