@@ -63,20 +63,6 @@ static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
-static void *g_lib = NULL;
-static void (*p_finalize)(void) = NULL;
-static char g_load_error[1024] = "";
-
-/* pythonfmu releases its static PyState twice at process exit (its C++ static destructor, then its
-   library destructor calling finalizePythonInterpreter on the destroyed object), which corrupts the
-   heap of the host now and then.  Releasing it here first, from an atexit handler registered after
-   pythonfmu's library was loaded (so it runs before that library's static destructors), leaves
-   both later releases with nothing to do. */
-static void release_pythonfmu_state(void) {
-    g_finalized = 1;   /* calls after this (a host's own exit-time clean-up) are refused: Python is gone */
-    if (p_finalize) p_finalize();
-}
-
 #define EACH_FUNCTION(X)                                                                                      \
     X(fmi2SetDebugLogging) X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment)                     \
     X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate) X(fmi2Reset) X(fmi2GetReal) \
@@ -97,46 +83,14 @@ static void resolve_core(void *h) {
 #undef RESOLVE
 }
 
-static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
-static int g_self = 1;
-static void decide_route(void) { g_self = core_route(resolve_core); }
-static int route_self(void) {
-    pthread_once(&g_route_once, decide_route);
-    return g_self;
-}
-#define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
-
-static pthread_mutex_t g_load_lock = PTHREAD_MUTEX_INITIALIZER;
-
-/* libpython, then pythonfmu's library beside the guard (or beside ``resources`` of this instantiation) */
-static void load_from(const char *resources) {
-    char tried[768];
-    if (!ensure_python(tried, sizeof(tried))) {
-        snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
-                 "to the libpython of a Python that has numpy and scipy, or preload it", tried);
-        return;
-    }
-    void *lib = open_beside_guard("pythonfmu-export.so", resources, "linux64");
-    if (!lib) {
-        snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu-export.so beside the guard: %s", dlerror());
-        return;
-    }
+static void bind_library(void *lib) {
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
     EACH_FUNCTION(LOAD)
 #undef LOAD
-    p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
-    atexit(release_pythonfmu_state);
-    g_lib = lib;
 }
 
-/* once per process when it succeeds (also when a host instantiates from several threads); a failed load is
-   tried again at the next instantiation */
 static int load(const char *resources) {
-    pthread_mutex_lock(&g_load_lock);
-    if (g_lib == NULL) load_from(resources);
-    int ok = g_lib != NULL && p_fmi2Instantiate != NULL;
-    pthread_mutex_unlock(&g_load_lock);
-    return ok;
+    return load_library("pythonfmu-export.so", "linux64", resources, bind_library) && p_fmi2Instantiate != NULL;
 }
 
 /* the host's FMI 2.0 logger takes a printf format: hand text over with '%' doubled, as the format itself */

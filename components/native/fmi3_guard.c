@@ -50,13 +50,6 @@ static Guard *g_pool = NULL;
 static int g_pool_size = 0;
 static pthread_mutex_t g_pool_lock = PTHREAD_MUTEX_INITIALIZER;
 
-static void *g_lib = NULL;
-static void (*p_finalize)(void) = NULL;
-static char g_load_error[1024] = "";
-static void release_pythonfmu_state(void) {
-    g_finalized = 1;   /* calls after this (a host's own exit-time clean-up) are refused: Python is gone */
-    if (p_finalize) p_finalize();
-}
 
 /* what is forwarded to pythonfmu3 (p_) */
 #define INNER_FUNCTIONS(X)                                                                                    \
@@ -93,44 +86,15 @@ static void resolve_core(void *h) {
     EACH_FUNCTION(RESOLVE)
 #undef RESOLVE
 }
-static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
-static int g_self = 1;
-static void decide_route(void) { g_self = core_route(resolve_core); }
-static int route_self(void) {
-    pthread_once(&g_route_once, decide_route);
-    return g_self;
-}
-#define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
-static pthread_mutex_t g_load_lock = PTHREAD_MUTEX_INITIALIZER;
-
-static void load_from(const char *resources) {
-    char tried[768];
-    if (!ensure_python(tried, sizeof(tried))) {
-        snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
-                 "to the libpython of a Python that has numpy and scipy, or preload it", tried);
-        return;
-    }
-    void *lib = open_beside_guard("pythonfmu3-export.so", resources, "x86_64-linux");
-    if (!lib) {
-        snprintf(g_load_error, sizeof(g_load_error), "cannot load pythonfmu3-export.so beside the guard: %s", dlerror());
-        return;
-    }
+static void bind_library(void *lib) {
 #define LOAD(name) p_##name = (name##TYPE *)dlsym(lib, #name);
     INNER_FUNCTIONS(LOAD)
 #undef LOAD
-    p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
-    atexit(release_pythonfmu_state);
-    g_lib = lib;
 }
 
-/* once per process when it succeeds; a failed load is tried again at the next instantiation */
 static int load(const char *resources) {
-    pthread_mutex_lock(&g_load_lock);
-    if (g_lib == NULL) load_from(resources);
-    int ok = g_lib != NULL && p_fmi3InstantiateCoSimulation != NULL;
-    pthread_mutex_unlock(&g_load_lock);
-    return ok;
+    return load_library("pythonfmu3-export.so", "x86_64-linux", resources, bind_library) && p_fmi3InstantiateCoSimulation != NULL;
 }
 
 /* pythonfmu3 logs through this: remember errors, pass the rest on to the host (FMI 3.0 messages are text) */

@@ -384,6 +384,58 @@ static int folder_gone(const char *loc) {
     return stat(path, &st) != 0;
 }
 
+/* ---- one load of libpython and pythonfmu(3)'s library per process and build -------------------------- */
+static void *g_lib = NULL;
+static void (*p_finalize)(void) = NULL;
+static char g_load_error[1024] = "";
+static pthread_mutex_t g_load_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* pythonfmu(3) releases its static Python state twice at process exit (its C++ static destructor, then its
+   library destructor calling finalizePythonInterpreter on the destroyed object), which corrupts the heap of
+   the host now and then.  Releasing it first, from an atexit handler registered after that library was
+   loaded (so it runs before its static destructors), leaves both later releases with nothing to do. */
+static void release_pythonfmu_state(void) {
+    g_finalized = 1;   /* calls after this (a host's own exit-time clean-up) are refused: Python is gone */
+    if (p_finalize) p_finalize();
+}
+
+/* libpython, then ``name`` beside the guard (or in ``platform`` beside the instantiation's ``resources``);
+   ``bind`` takes its functions.  Once per process when it succeeds; a failed load is tried again at the next
+   instantiation.  0 with ``g_load_error`` saying why. */
+static int load_library(const char *name, const char *platform, const char *resources, void (*bind)(void *lib)) {
+    pthread_mutex_lock(&g_load_lock);
+    if (g_lib == NULL) {
+        char tried[768];
+        void *lib = NULL;
+        if (!ensure_python(tried, sizeof(tried)))
+            snprintf(g_load_error, sizeof(g_load_error), "cannot load libpython (tried %s); set HYDROSERVO_LIBPYTHON "
+                     "to the libpython of a Python that has numpy and scipy, or preload it", tried);
+        else if ((lib = open_beside_guard(name, resources, platform)) == NULL)
+            snprintf(g_load_error, sizeof(g_load_error), "cannot load %s beside the guard: %s", name, dlerror());
+        else {
+            bind(lib);
+            p_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");
+            atexit(release_pythonfmu_state);
+            g_lib = lib;
+        }
+    }
+    int ok = g_lib != NULL;
+    pthread_mutex_unlock(&g_load_lock);
+    return ok;
+}
+
+/* the guard's table of the core's exports, filled in a copy that forwards (each guard defines it) */
+static void resolve_core(void *core_handle);
+static pthread_once_t g_route_once = PTHREAD_ONCE_INIT;
+static int g_self = 1;
+static void decide_route(void) { g_self = core_route(resolve_core); }
+/* 1 if this copy serves the calls itself (see core_route) */
+static int route_self(void) {
+    pthread_once(&g_route_once, decide_route);
+    return g_self;
+}
+#define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
+
 static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
 
 static char *copy(const char *s) {
