@@ -13,7 +13,7 @@ For ``omega >= 0`` and ``P_L >> p_r`` these are the paper's equations
 (8): ``B_0 w + B_1 w^2 + B_2 w^3`` and (7): ``(C_0 + C_1 w) P_L^n``; the
 absolute values make friction and leakage odd so that reversal is physical.
 The paper's eq. (9) prints ``-D_m/J_t x2`` in the speed equation; that contradicts
-eq. (4) and makes the open loop a saddle, so eq. (4) is used (NOTES.md).
+eq. (4) and makes the open loop a saddle, so eq. (4) is used (an error of the printed text).
 ``T_c`` (0.117 N*m, Sec. 5.2) is not in the paper's model (8); it defaults to 0.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 The systems are cut into FMUs at their hydraulic and mechanical ports.  A plain
 zero-order-hold exchange of values across a stiff hydraulic port diverges or is
-inaccurate at the papers' step sizes (``shared/notes/coupling-study.md``), so
+inaccurate at the papers' step sizes (docs/design-of-the-cut.md), so
 every port carries, besides the value, its **interface Jacobian**: the slope of
 the value with respect to the variable the receiving side integrates, the
 operating point at which value and slope were evaluated, and the rate of change

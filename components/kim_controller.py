@@ -108,7 +108,7 @@ def place(a: np.ndarray, b: np.ndarray, poles: np.ndarray) -> np.ndarray:
 
 
 def sampled_characteristic(omega: float, h: float) -> tuple[float, float, float]:
-    """``p1, p2, p3`` of eq. (38) with the sign/factor fixes of NOTES.md."""
+    """``p1, p2, p3`` of eq. (38) with the sign/factor corrections of the paper's OCR text."""
     e1, e2, wd = math.exp(-0.7081 * omega * h), math.exp(-0.521 * omega * h), 1.068 * omega * h
     p1 = -(e1 + 2.0 * e2 * math.cos(wd))
     p2 = e2 * e2 + 2.0 * e1 * e2 * math.cos(wd)

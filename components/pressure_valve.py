@@ -215,7 +215,7 @@ def null_gains(params: ParameterSet) -> tuple[float, float]:
     """Flow gain and flow-pressure coefficient at the null, eqs. (2.16)-(2.17).
 
     ``K_q0 = 2 C_d w sqrt(P_s/rho)`` [m^2/s] and
-    ``K_c0 = C_d w u sqrt(P_s/rho) / P_s`` [m^5/(N*s)] (NOTES.md: (2.17) is
+    ``K_c0 = C_d w u sqrt(P_s/rho) / P_s`` [m^5/(N*s)] (the thesis's (2.17) is meant as
     ``K_c = -dQ_L/dP_L``).
     """
     w = math.pi * params.spool_diameter

@@ -371,7 +371,7 @@ def report(metrics: dict, loaded_start: str = "equilibrium") -> str:
               "p_r = 0.1 bar (the paper's `P_L^(n-1)` is singular at 0); friction and leakage made odd in speed.",
               "* The linearising law is derived from the plant functions by the chain rule (not transcribed from "
               "eqs. 20/26/51, which carry OCR defects); the controller knows T_L, as in the paper.",
-              "* ITAE coefficients of eq. (38)/(44) with the signs of NOTES.md; K and L by pole placement; the "
+              "* ITAE coefficients of eq. (38)/(44) with the corrected signs; K and L by pole placement; the "
               "closed forms (40)-(47) agree to 5e-4 (the paper rounds the ITAE roots). N by eq. (49) (= k1), not "
               "eq. (50) (w^3, only the h -> 0 limit).",
               "* Estimator (31) without the doubled `Gamma v(k)`; estimator poles at ITAE w_1 = 5 rad/s (sec. 5.3); "
