@@ -290,8 +290,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message} (see: {self.prog} --help)\n")
 
 
+def _prog() -> str:
+    """The name the user typed: ``hydroservo`` (the installed command) or ``python -m scenarios``."""
+    import os
+
+    return "hydroservo" if os.path.basename(sys.argv[0] or "") == "hydroservo" else "python -m scenarios"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m scenarios", description="Co-simulate the HydroServo FMU scenarios with FMPy.")
+    p = _Parser(prog=_prog(), description="Co-simulate the HydroServo FMU scenarios with FMPy.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     pl = sub.add_parser("list", help="every scenario with its settable parameters",
                         description="List every scenario with a one-line description and its settable "

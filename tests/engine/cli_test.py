@@ -176,3 +176,16 @@ def test_bad_study_definitions_are_one_line_before_anything_starts(fmu_dir, tmp_
     assert code == 2 and text in err, err
     assert len(err.strip().splitlines()) == 1 and "internal error" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_installed_command_is_the_cli():
+    """`pip install` puts `hydroservo` on PATH: the same commands as `python -m scenarios`, under its own name."""
+    import shutil
+
+    exe = shutil.which("hydroservo")
+    if exe is None:
+        pytest.skip("the package is not installed (pip install -e .)")
+    out = subprocess.run([exe, "list"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "velocity_step" in out.stdout
+    bad = subprocess.run([exe, "run"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "(see: hydroservo run --help)" in bad.stderr
