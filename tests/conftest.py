@@ -20,10 +20,16 @@ def fmu_dir(tmp_path_factory) -> Path:
     return dest
 
 
-@pytest.fixture(scope="session", params=[2, 3], ids=["fmi2", "fmi3"])
-def edition(request, fmu_dir):
-    """Both editions of the FMUs, one after the other: ``edition.fmi`` (2 or 3) and ``edition.dir``, the folder
-    of that edition's nine FMUs (FMI 2.0 in ``fmu_dir``, FMI 3.0 in ``fmu_dir/fmi3``)."""
+@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+def fmi(request) -> int:
+    """The FMI edition under test: every test that takes ``fmi`` runs on FMI 2.0 and on FMI 3.0."""
+    return request.param
+
+
+@pytest.fixture
+def edition(fmi, fmu_dir):
+    """The same as ``fmi``, with the folder of that edition's nine FMUs: ``edition.fmi`` (2 or 3) and
+    ``edition.dir`` (FMI 2.0 in ``fmu_dir``, FMI 3.0 in ``fmu_dir/fmi3``)."""
     from types import SimpleNamespace
 
-    return SimpleNamespace(fmi=request.param, dir=fmu_dir / "fmi3" if request.param == 3 else fmu_dir)
+    return SimpleNamespace(fmi=fmi, dir=fmu_dir / "fmi3" if fmi == 3 else fmu_dir)

@@ -78,14 +78,12 @@ def cases(fmu_dir):
     return all_cases(fmu_dir)
 
 
-EDITIONS = pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 
 
 def edition(fmu_dir, fmi):
     return fmu_dir / "fmi3" if fmi == 3 else fmu_dir
 
 
-@EDITIONS
 def test_fuzz_sample(cases, tmp_path, capsys, fmu_dir, fmi):
     assert len(cases) > 1000
     for scenario, key, value in random.Random(20261214).sample(cases, 60):
@@ -93,7 +91,6 @@ def test_fuzz_sample(cases, tmp_path, capsys, fmu_dir, fmi):
 
 
 @pytest.mark.slow
-@EDITIONS
 def test_fuzz_every_case(cases, tmp_path, capsys, fmu_dir, fmi):
     for scenario, key, value in cases:
         check(scenario, key, value, tmp_path, capsys, edition(fmu_dir, fmi))

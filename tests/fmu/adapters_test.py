@@ -13,7 +13,6 @@ from components.adapters import FMU_NAMES
 from .fmu_inputs import INPUTS
 from .slaves import calls, enter_initialization, initialise, instantiate, open_slave
 
-EDITIONS = pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 #: SignalSource's own start: a sine (its output moves)
 SOURCE = {"kind": 3.0, "amplitude": 2.0, "frequency": 5.0}
 #: per FMU, a parameter that shapes every step and another value for it
@@ -60,7 +59,6 @@ def _close(*slaves):
         s.freeInstance()
 
 
-@EDITIONS
 @pytest.mark.parametrize("how", ["other_instance", "after_reset"])
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_a_restored_state_runs_with_its_own_parameters(fmu_dir, name, how, fmi):
@@ -106,7 +104,6 @@ def test_a_restored_state_runs_with_its_own_parameters(fmu_dir, name, how, fmi):
     _close(*{ref, plain, a, b})
 
 
-@EDITIONS
 def test_signal_source_keeps_its_rate_parameter_and_its_state(fmu_dir, fmi):
     """SignalSource's ``rate`` (the ramp slope) reads back as set after initialisation, and its state
     survives get, serialise, deserialise and set: the run goes on as one never interrupted."""
@@ -140,7 +137,6 @@ def test_signal_source_keeps_its_rate_parameter_and_its_state(fmu_dir, fmi):
     _close(s)
 
 
-@EDITIONS
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_outputs_in_initialisation_mode_are_those_after_exit(fmu_dir, name, fmi):
     """Every output read after enterInitializationMode equals its value right after the exit, given the
@@ -169,7 +165,6 @@ def test_outputs_in_initialisation_mode_are_those_after_exit(fmu_dir, name, fmi)
     _close(s, fresh)
 
 
-@EDITIONS
 def test_a_step_source_at_t0_gives_its_final_value_in_initialisation_mode(fmu_dir, fmi):
     """What FMPy's container reads before its FMUs leave initialisation: a step at t = 0 is already up."""
     s, vr = open_slave(_folder(fmu_dir, fmi), "SignalSource", "step")
@@ -183,7 +178,6 @@ def test_a_step_source_at_t0_gives_its_final_value_in_initialisation_mode(fmu_di
     _close(s)
 
 
-@EDITIONS
 def test_a_bad_parameter_read_in_initialisation_mode_still_fails_cleanly_at_exit(fmu_dir, fmi):
     """Outputs read in initialisation mode with a parameter the FMU refuses: the read succeeds (start
     values), nothing is logged yet, and the exit reports fmiError with the message naming the parameter."""
@@ -202,7 +196,6 @@ def test_a_bad_parameter_read_in_initialisation_mode_still_fails_cleanly_at_exit
     s.freeInstance()
 
 
-@EDITIONS
 def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
     """A state taken before the exit (nothing built yet) can be taken and set again: set into a running
     instance it brings the instance back to initialisation mode (an FMU state includes the mode it was taken
@@ -228,7 +221,6 @@ def test_a_state_from_initialisation_mode_restores(fmu_dir, fmi):
     _close(s, ref)
 
 
-@EDITIONS
 def test_a_running_state_restored_in_initialisation_mode_stands_after_the_exit(fmu_dir, fmi):
     """A state taken after 5 steps, set into the same instance after fmiReset while it is in initialisation
     mode (with other parameters set there): the instance is in step mode again (the mode the state was taken

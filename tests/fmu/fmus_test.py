@@ -106,7 +106,6 @@ def test_simulate_fmu_servovalve(fmu_dir):
     assert res["Q_L"][-1] == pytest.approx(sv.flow(res["x_v"][-1], 1e6)[0], rel=1e-12)
 
 
-@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 @pytest.mark.parametrize("name, inputs", [(n, i) for n, i in INPUTS.items() if i])
 def test_state_save_restore_is_bit_identical(fmu_dir, name, inputs, fmi):
     s, vr = _slave(fmu_dir / "fmi3" if fmi == 3 else fmu_dir, name)
@@ -175,7 +174,6 @@ def test_instances_coexist(fmu_dir):
     ("PIDController", "sample_time", 0.0, "sample_time = 0 s"),
     ("StateFeedbackController", "sample_time", -5e-3, "sample_time = -0.005 s"),
 ])
-@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 def test_bad_parameters_give_an_error_with_message(fmu_dir, name, param, value, text, fmi):
     folder = fmu_dir / "fmi3" if fmi == 3 else fmu_dir
     s, vr = _slave(folder, name)
@@ -197,7 +195,6 @@ def test_bad_parameters_give_an_error_with_message(fmu_dir, name, param, value, 
     other.freeInstance()
 
 
-@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
 def test_non_finite_input_gives_error_not_nan(fmu_dir, value, fmi):
     s, vr = _slave(fmu_dir / "fmi3" if fmi == 3 else fmu_dir, "Cylinder")
@@ -215,7 +212,6 @@ def test_non_finite_input_gives_error_not_nan(fmu_dir, value, fmi):
 BLOCK_PROJECT = HOSTS / "block_project.py"   # a host script run in a fresh process
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
 def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path, fmi):
     """A fresh process in an unrelated folder in which importing ``components``, ``pythonfmu`` or
     ``pythonfmu3`` fails: the FMU (either edition) runs on its bundled code alone, and the same FMU
@@ -257,7 +253,6 @@ def test_host_process_exits_cleanly(fmu_dir):
     assert codes == [3] * 8
 
 
-@pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 def test_error_then_restore_a_saved_state(fmu_dir, fmi):
     """After the error the instance refuses steps, but restoring a saved state brings it back (FMI 2.0 and
     3.0 allow it) to exactly where it was: the next step equals that of an instance that never failed."""

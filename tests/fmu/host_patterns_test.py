@@ -54,14 +54,12 @@ def assert_every_fmu(script: str, fmu_dir, **expected: bool) -> None:
         assert r == expected, (name, r)
 
 
-EDITIONS = pytest.mark.parametrize("fmi", [2, 3], ids=["fmi2", "fmi3"])
 
 
 def edition(fmu_dir, fmi):
     return fmu_dir / "fmi3" if fmi == 3 else fmu_dir
 
 
-@EDITIONS
 def test_simulate_fmu_again_and_again_in_one_process(fmu_dir, fmi):
     assert_every_fmu(SIMULATE_LOOP, edition(fmu_dir, fmi), same=True, moved=True, same_in_turn=True)
 
@@ -144,7 +142,6 @@ def test_ten_thousand_cycles_of_every_fmu(fmu_dir):
 RESET = HOSTS / "reset_every_fmu.py"   # a host script run in a fresh process
 
 
-@EDITIONS
 def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir, fmi):
     assert_every_fmu(RESET, edition(fmu_dir, fmi), reset_equals_fresh=True, first_equals_fresh=True, moved=True)
 
@@ -152,7 +149,6 @@ def test_reset_gives_a_fresh_instance_on_every_fmu(fmu_dir, fmi):
 POOL_EVICTION = HOSTS / "pool_eviction.py"   # a host script run in a fresh process
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
 def test_a_full_instance_pool_evicts_its_oldest(fmu_dir, fmi):
     """Seven instance names through a pool of two (HYDROSERVO_INSTANCE_POOL=2): the oldest kept instance is
     freed to make room, reused ones give a fresh instance's result, the process exits with its own code."""

@@ -124,7 +124,6 @@ def _libpython() -> str | None:
 
 
 @pytest.mark.parametrize("how", ["HYDROSERVO_LIBPYTHON", "recorded at build"])
-@pytest.mark.parametrize("fmi", [2, 3])
 def test_c_host_loads_and_steps_an_fmu(fmu_dir, tmp_path, fmi, how):
     """A C program (the stand-in for OpenModelica/Simulink) dlopens the Servovalve FMU and steps it;
     host3.c is the same program for the FMI 3.0 edition.  The FMU finds the Python it was built with

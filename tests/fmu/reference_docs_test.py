@@ -24,7 +24,6 @@ def test_committed_reference_pages_equal_the_generated_ones():
         assert committed[name] == text, f"docs/fmus/{name} is stale: run python build_fmus.py --docs"
 
 
-@pytest.mark.parametrize("fmi", [2, 3])
 def test_every_fmu_carries_its_page(fmu_dir, fmi):
     folder = fmu_dir / "fmi3" if fmi == 3 else fmu_dir
     for name in FMU_NAMES:
