@@ -152,32 +152,18 @@ static void attach(Guard *g, const fmi2CallbackFunctions *functions, fmi2Boolean
     g->inner_cb = *functions;
     g->inner_cb.logger = trampoline;
     g->inner_cb.componentEnvironment = g;
-    g->b.host_logging = loggingOn;
-    g->b.state = ST_INSTANTIATED;
-    g->b.error_logged = 0;
-    g->b.busy = 0;
-    g->b.say = say_base;
+    base_attach(&g->b, loggingOn, say_base);
 }
 
-/* a pooled instance with the same identity, reset to the state of a fresh one; NULL if none */
-/* free the pooled instances whose extraction folder is gone (they could never be matched again) */
-static void sweep_pool(void) {
-    Guard *gone = NULL;
-    pthread_mutex_lock(&g_pool_lock);
-    for (Guard **link = &g_pool; *link;) {
-        Guard *c = *link;
-        if (folder_gone(c->resources)) { *link = c->next; g_pool_size--; c->next = gone; gone = c; }
-        else link = &c->next;
-    }
-    pthread_mutex_unlock(&g_pool_lock);
-    while (gone) {
-        Guard *next = gone->next;
-        p_fmi2FreeInstance(gone->inner);
-        destroy(gone);
-        gone = next;
-    }
+/* free a pooled instance for good: pythonfmu's instance and this layer's record */
+static void release(Guard *g) {
+    p_fmi2FreeInstance(g->inner);
+    destroy(g);
 }
 
+static void sweep_pool(void) { POOL_SWEEP(Guard, g_pool, g_pool_size, g_pool_lock, release); }
+
+/* a pooled instance with the same identity, taken out of the pool (the caller resets it); NULL if none */
 static Guard *from_pool(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                         fmi2String fmuResourceLocation, fmi2Boolean visible) {
     pthread_mutex_lock(&g_pool_lock);
@@ -269,14 +255,8 @@ void fmi2FreeInstance(fmi2Component c) {
     Guard *g = G, *evicted = NULL;
     int pooled;
     POOL_KEEP(Guard, g, g_pool, g_pool_size, g_pool_lock, pooled, evicted);
-    if (evicted) {
-        p_fmi2FreeInstance(evicted->inner);
-        destroy(evicted);
-    }
-    if (!pooled) {
-        p_fmi2FreeInstance(G->inner);
-        destroy(G);
-    }
+    if (evicted) release(evicted);
+    if (!pooled) release(G);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {

@@ -139,31 +139,18 @@ static void destroy(Guard *g) {
 static void attach(Guard *g, fmi3InstanceEnvironment env, fmi3LogMessageCallback logger, fmi3Boolean loggingOn) {
     g->env = env;
     g->logger = logger;
-    g->b.host_logging = loggingOn;
-    g->b.state = ST_INSTANTIATED;
-    g->b.error_logged = 0;
-    g->b.busy = 0;
-    g->b.say = say_base;
+    base_attach(&g->b, loggingOn, say_base);
 }
 
-/* free the pooled instances whose extraction folder is gone (they could never be matched again) */
-static void sweep_pool(void) {
-    Guard *gone = NULL;
-    pthread_mutex_lock(&g_pool_lock);
-    for (Guard **link = &g_pool; *link;) {
-        Guard *c = *link;
-        if (folder_gone(c->resources)) { *link = c->next; g_pool_size--; c->next = gone; gone = c; }
-        else link = &c->next;
-    }
-    pthread_mutex_unlock(&g_pool_lock);
-    while (gone) {
-        Guard *next = gone->next;
-        p_fmi3FreeInstance(gone->inner);
-        destroy(gone);
-        gone = next;
-    }
+/* free a pooled instance for good: pythonfmu's instance and this layer's record */
+static void release(Guard *g) {
+    p_fmi3FreeInstance(g->inner);
+    destroy(g);
 }
 
+static void sweep_pool(void) { POOL_SWEEP(Guard, g_pool, g_pool_size, g_pool_lock, release); }
+
+/* a pooled instance with the same identity, taken out of the pool (the caller resets it); NULL if none */
 static Guard *from_pool(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean visible) {
     pthread_mutex_lock(&g_pool_lock);
     Guard **link = &g_pool, *g = NULL;
@@ -276,14 +263,8 @@ void fmi3FreeInstance(fmi3Instance instance) {
     Guard *g = G, *evicted = NULL;
     int pooled;
     POOL_KEEP(Guard, g, g_pool, g_pool_size, g_pool_lock, pooled, evicted);
-    if (evicted) {
-        p_fmi3FreeInstance(evicted->inner);
-        destroy(evicted);
-    }
-    if (!pooled) {
-        p_fmi3FreeInstance(G->inner);
-        destroy(G);
-    }
+    if (evicted) release(evicted);
+    if (!pooled) release(G);
 }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,

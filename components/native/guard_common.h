@@ -436,6 +436,30 @@ static int route_self(void) {
 }
 #define ROUTE(name, args) do { if (!route_self()) return q_##name args; } while (0)
 
+/* Take out of ``pool`` (``size`` entries, under ``lock``) the records of type ``T`` whose extraction folder
+   ``resources`` is gone (they could never be matched again) and release each with ``release(record)``. */
+#define POOL_SWEEP(T, pool, size, lock, release)                                                \
+    do {                                                                                       \
+        T *gone_ = NULL;                                                                       \
+        pthread_mutex_lock(&(lock));                                                           \
+        for (T **link_ = &(pool); *link_;) {                                                   \
+            T *c_ = *link_;                                                                    \
+            if (folder_gone(c_->resources)) { *link_ = c_->next; (size)--; c_->next = gone_; gone_ = c_; } \
+            else link_ = &c_->next;                                                            \
+        }                                                                                      \
+        pthread_mutex_unlock(&(lock));                                                         \
+        while (gone_) { T *next_ = gone_->next; release(gone_); gone_ = next_; }               \
+    } while (0)
+
+/* a (new or pooled) record starts as a fresh instance for its host */
+static void base_attach(GuardBase *b, int loggingOn, void (*say)(GuardBase *, int, const char *)) {
+    b->host_logging = loggingOn;
+    b->state = ST_INSTANTIATED;
+    b->error_logged = 0;
+    b->busy = 0;
+    b->say = say;
+}
+
 static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
 
 static char *copy(const char *s) {
