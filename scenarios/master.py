@@ -347,6 +347,7 @@ class Master:
             next_report = 0.0
             for n in range(n_steps):
                 if stop is not None and stop.pressed:
+                    self._where[1] = grid[n]       # stopped where step n would start: the last row's time
                     raise _Stopped
                 self._macro_step(n, grid, vals)
                 if (n + 1) % every == 0 or n + 1 == n_steps:
