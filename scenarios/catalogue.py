@@ -3,11 +3,12 @@
 A scenario is ``scenarios/experiments/<name>.toml``::
 
     description = "one line"
-    system = "cho_open_loop"          # scenarios/systems/<system>.ssd
+    circuit = "cho_open_loop"         # scenarios/circuits/<circuit>.toml (or a path); or
+                                      # system = "name": a hand-written scenarios/systems/<name>.ssd
     reference = "cho"                 # monolithic reference model (scenarios.reference)
     stop_time = 0.3                   # s
     step_size = 1e-4                  # plant communication step, s
-    order = [["controller"], ["valve", "cylinder", "load"]]
+    order = [["controller"], ["valve", "cylinder", "load"]]   # optional: the circuit's step order
     outputs = ["cylinder.F", ...]
     headline = ["cylinder.F"]
     [steps]                           # per-instance communication steps, s
@@ -44,6 +45,7 @@ from .ssp import read_ssd
 HERE = Path(__file__).resolve().parent
 EXPERIMENT_DIR = HERE / "experiments"
 SYSTEM_DIR = HERE / "systems"
+CIRCUIT_DIR = HERE / "circuits"
 EXPERIMENT_KEYS = ("stop_time", "step_size", "output_interval")
 #: in the ``outputs`` setting: record every output of every instance and every input that is driven
 ALL_OUTPUTS = "all"
@@ -61,20 +63,55 @@ _PARSED: dict[tuple, bytes] = {}
 def load_scenario(name: str) -> Scenario:
     """Read a scenario (experiment file and its SSD) by name; a copy of the parsed files, which are read
     again only when they change (a sweep resolves the same scenario thousands of times)."""
-    path = EXPERIMENT_DIR / f"{name}.toml"
+    path = Path(name).resolve() if str(name).endswith(".toml") else EXPERIMENT_DIR / f"{name}.toml"
     if not path.exists():
-        raise ScenarioError(f"unknown scenario {name!r}; valid: {', '.join(scenario_names())}")
-    key = (name, path.stat().st_mtime_ns, max((f.stat().st_mtime_ns for f in SYSTEM_DIR.glob('*.ssd')), default=0))
+        raise ScenarioError(f"unknown scenario {name!r}; valid: {', '.join(scenario_names())} "
+                            f"(or the path of an experiment file, NAME.toml)")
+    if path.parent != EXPERIMENT_DIR:
+        name = path.stem
+    watched = [*SYSTEM_DIR.glob("*.ssd"), *CIRCUIT_DIR.glob("*.toml"), *path.parent.glob("*.toml")]
+    key = (str(path), path.stat().st_mtime_ns, max((f.stat().st_mtime_ns for f in watched), default=0))
     hit = _PARSED.get(key)
     if hit is None:   # kept pickled: a fresh copy from bytes is 5 times faster than copy.deepcopy
         hit = _PARSED[key] = pickle.dumps(_parse_scenario(name, path), pickle.HIGHEST_PROTOCOL)
     return pickle.loads(hit)
 
 
+def _system(raw: dict, path: Path):
+    """The experiment's system: its circuit expanded (and the circuit), or a hand-written SSD (and None)."""
+    from .circuit import load_circuit
+
+    if "circuit" in raw:
+        ref = str(raw["circuit"])
+        circuit = load_circuit(path.parent / ref if ref.endswith(".toml") else ref)
+        return circuit.system(), circuit
+    if "system" not in raw:
+        raise ScenarioError(f"{path}: no circuit = \"...\" (or system = \"...\")")
+    ref = str(raw["system"])
+    return read_ssd(path.parent / ref if ref.endswith(".ssd") else SYSTEM_DIR / f"{ref}.ssd"), None
+
+
+def _check_driven(scenario: Scenario, circuit) -> None:
+    """Every required signal input of the circuit's parts (a valve's command, a controller's reference and
+    measurement) is connected or given a signal, before any FMU is loaded."""
+    from components.registry import fmu as registry_fmu
+
+    driven = {c.dst for c in scenario.system.connections} | set(scenario.experiment.inputs)
+    for part in circuit.parts.values():
+        for port in registry_fmu(part.fmu).ports:
+            ref = f"{part.name}.{port.name}"
+            if port.kind == "signal" and port.side == "in" and not port.optional and ref not in driven:
+                raise ScenarioError(f"{scenario.name}: {ref} ({part.fmu}: {port.description}) is not driven; "
+                                    f"connect it in the circuit or give it a signal [inputs.\"{ref}\"]")
+
+
 def _parse_scenario(name: str, path: Path) -> Scenario:
-    with path.open("rb") as fh:
-        raw = tomllib.load(fh)
-    system = read_ssd(SYSTEM_DIR / f"{raw['system']}.ssd")
+    try:
+        with path.open("rb") as fh:
+            raw = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"cannot read experiment {path}: {exc}") from None
+    system, circuit = _system(raw, path)
     params = {}
     for pname, p in raw.get("parameters", {}).items():
         params[pname] = ScenarioParameter(pname, float(p["default"]), p.get("unit", ""), p.get("description", ""),
@@ -95,7 +132,13 @@ def _parse_scenario(name: str, path: Path) -> Scenario:
         headline=list(raw.get("headline", [])),
         output_interval=raw.get("output_interval"),
     )
-    return Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path))
+    if not exp.order and circuit is not None:
+        exp.order = circuit.order()
+    scenario = Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path))
+    if circuit is not None:
+        _check_driven(scenario, circuit)
+        scenario.ports = circuit.port_of()
+    return scenario
 
 
 @dataclass

@@ -33,15 +33,16 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 
+from components.registry import FMUS, jacobian_inputs, rate_input
+
 from .instances import POOL, FMUFile, Instance
 from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal, make_signal_rate
 
-#: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
-JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "t_F", "k_load", "b_load", "dF_dt",
-                             "kS", "dkS_dt", "kT", "dkT_dt", "kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB",
-                             "dkSB_dt", "kTB", "dkTB_dt", "pS", "pT", "p_tr", "orifice",
-                             "dpA_dt", "dpB_dt"})
+#: every input of the project's FMUs that carries interface information (slopes, rates, evaluation times,
+#: orifice edges), from the port registry (:func:`components.registry.jacobian_inputs`, per FMU); dropped by
+#: coupling="zoh"
+JACOBIAN_INPUTS = frozenset().union(*(jacobian_inputs(n) for n in FMUS))
 COUPLINGS = ("interface_jacobian", "zoh")
 #: most communication steps one run may take (the papers' longest run, Kim & Chang's 2 s at 0.1 ms, takes
 #: 20,000; this is 100 s at 10 us, some 10 minutes of wall time): refused before anything is allocated
@@ -115,12 +116,13 @@ def expand_outputs(outputs: list[str], system: SystemStructure, descriptions: di
     return list(dict.fromkeys([o for o in outputs if o != "all"] + every))
 
 
-def rate_companion(ref: str, input_names) -> str | None:
-    """``instance.dX_dt`` if the FMU has that input: the rate of input ``X`` over a step (the naming of
-    :mod:`components.interfaces`: ``v_i`` -> ``dvi_dt``, ``p_A`` -> ``dpA_dt``), else ``None``."""
+def rate_companion(ref: str, fmu: str) -> str | None:
+    """``instance.<rate input>`` if FMU ``fmu`` has a rate input for signal input ``ref`` (the registry's
+    signal ports: ``valve.v_i`` -> ``valve.dvi_dt``), else ``None``: a signal on ``ref`` then drives it with
+    the signal's rate."""
     inst, name = _split(ref)
-    rate = f"d{name.replace('_', '')}_dt"
-    return f"{inst}.{rate}" if rate in input_names else None
+    rate = rate_input(fmu, name) if fmu in FMUS else None
+    return f"{inst}.{rate}" if rate else None
 
 
 def _split(ref: str) -> tuple[str, str]:
@@ -215,12 +217,14 @@ class Master:
                 if v.causality == "output":
                     self.slot[f"{inst.name}.{v.name}"] = len(self.slot)
         drivers: dict[str, object] = {}
+        fmu_of = {comp.name: comp.fmu for comp in self.system.components}
+        jacobian = {name: jacobian_inputs(f) if f in FMUS else JACOBIAN_INPUTS for name, f in fmu_of.items()}
         for c in self.system.connections:
             si, sv = _split(c.src)
             di, dv = _split(c.dst)
             self._instance(si).var(sv, ("output",))
             self._instance(di).var(dv, ("input",))
-            if dv in JACOBIAN_INPUTS and self.coupling == "zoh":
+            if self.coupling == "zoh" and dv in jacobian[di]:
                 continue
             if c.dst in drivers:
                 raise ScenarioError(f"input {c.dst} is driven twice")
@@ -236,8 +240,7 @@ class Master:
             self.slot[target] = len(self.slot)
             drivers[target] = fn
         for target, sig in e.inputs.items():           # an input's rate companion follows its signal
-            variables = self._instance(_split(target)[0]).file.vars
-            companion = rate_companion(target, {n for n, v in variables.items() if v.causality == "input"})
+            companion = rate_companion(target, fmu_of[_split(target)[0]])
             if companion and companion not in drivers and self.coupling != "zoh":
                 fn = make_signal_rate(sig)
                 self.signal_fns[companion] = fn

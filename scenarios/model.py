@@ -87,3 +87,5 @@ class Scenario:
     parameters: dict[str, ScenarioParameter] = field(default_factory=dict)
     reference: str = ""           #: name of the monolithic reference model
     source: str = ""              #: file the scenario was read from
+    #: ``{(src, dst): "a.P -> b.Q"}``: the circuit's port connection behind each variable connection
+    ports: dict = field(default_factory=dict)

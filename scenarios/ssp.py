@@ -76,13 +76,15 @@ PARAMETER_SET = "scenario"
 
 def write_ssd(structure: SystemStructure, path: Path | str, connectors: dict[str, dict[str, tuple[str, str]]],
               start_time: float | None = None, stop_time: float | None = None,
-              sources: dict[str, str] | None = None) -> None:
+              sources: dict[str, str] | None = None,
+              descriptions: dict[tuple[str, str], str] | None = None) -> None:
     """Write ``structure`` as SystemStructure.ssd.
 
     ``connectors`` maps instance -> {variable: (kind, unit)} for the connectors
     to declare (kind: input, output or parameter); ``sources`` maps instance -> FMU path
     in the package (default ``resources/<FMU>.fmu``).  Every parameter binding belongs to
-    the parameter set :data:`PARAMETER_SET`.
+    the parameter set :data:`PARAMETER_SET`.  ``descriptions`` maps ``(src, dst)`` of a connection to its
+    ``description`` attribute (a circuit names the port connection each variable connection belongs to).
     """
     root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=structure.name)
     system = ET.SubElement(root, _q("ssd", "System"), name=structure.name)
@@ -114,8 +116,11 @@ def write_ssd(structure: SystemStructure, path: Path | str, connectors: dict[str
         for c in structure.connections:
             si, sv = c.src.split(".", 1)
             di, dv = c.dst.split(".", 1)
-            ET.SubElement(cs, _q("ssd", "Connection"), startElement=si, startConnector=sv,
-                          endElement=di, endConnector=dv)
+            el = ET.SubElement(cs, _q("ssd", "Connection"), startElement=si, startConnector=sv,
+                               endElement=di, endConnector=dv)
+            text = (descriptions or {}).get((c.src, c.dst))
+            if text:
+                el.set("description", text)
     if start_time is not None or stop_time is not None:
         de = ET.SubElement(root, _q("ssd", "DefaultExperiment"))
         if start_time is not None:

@@ -1,52 +1,22 @@
 """FMU adapter: double-acting cylinder (Cho 2001) -- physics in components.cylinder."""
 import numpy as np
 
-from .base import HydroSlave as Fmi2Slave, Var
-from .ports import CHAMBER_ORIFICE_INPUTS, orifice_fields
+from .base import HydroSlave as Fmi2Slave
+from ..registry import FMUS
+from .ports import orifice_fields
 from ..cylinder import SPECS, DoubleActingCylinder
 from ..interfaces import FlowPort, TranslationalLoadPort, evaluation_offset
 
 
 class Cylinder(Fmi2Slave):
-    description = "Double-acting cylinder: two compressible chambers, piston with friction and end stops (Cho 2001)"
+    SPEC = FMUS["Cylinder"]
+    description = SPEC.description
     NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = DoubleActingCylinder
     DEFAULTS = ("cho2001", "cylinder")
-    INPUTS = (
-        Var("Q_A", "m3/s", "flow into chamber A at p_A_lin"),
-        Var("Q_B", "m3/s", "flow into chamber B at p_B_lin"),
-        Var("dQA_dpA", "m3/(s.Pa)", "supply slope dQ_A/dp_A (0: plain exchange)"),
-        Var("dQB_dpB", "m3/(s.Pa)", "supply slope dQ_B/dp_B (0: plain exchange)"),
-        Var("p_A_lin", "Pa", "pressure at which Q_A was evaluated"),
-        Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated"),
-        Var("dQA_dt", "m3/s2", "rate of change of Q_A"),
-        Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
-        Var("t_Q", "s", "time at which Q_A, Q_B were evaluated (not connected, or at most the step start: at the "
-                        "step start)"),
-        *CHAMBER_ORIFICE_INPUTS,
-        Var("F_load", "N", "load force on the piston at (y_lin, v_lin), positive opposing extension"),
-        Var("k_load", "N/m", "load stiffness dF/dy"),
-        Var("b_load", "N.s/m", "load damping dF/dv"),
-        Var("m_load", "kg", "load mass moving with the piston", 0.0, 0.0),
-        Var("y_lin", "m", "position at which F_load was evaluated"),
-        Var("v_lin", "m/s", "velocity at which F_load was evaluated"),
-        Var("dF_dt", "N/s", "rate of F_load at fixed motion over the step (0: held)"),
-        Var("t_F", "s", "time at which F_load was evaluated (not connected, or at most the step start: at the "
-                        "step start)"),
-    )
-    OUTPUTS = (
-        Var("p_A", "Pa", "chamber-A pressure (gauge)"),
-        Var("p_B", "Pa", "chamber-B pressure (gauge)"),
-        Var("p_L", "Pa", "load pressure p_A - p_B"),
-        Var("y", "m", "piston position"),
-        Var("v", "m/s", "piston velocity"),
-        Var("F", "N", "actuator force A_A p_A - A_B p_B - F_friction (eq. 3.3)"),
-        Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for the valve's spool)"),
-        Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for the valve's spool)"),
-        Var("V_cav_A", "m3", "vapour cavity volume in chamber A (0 while the oil is liquid)"),
-        Var("V_cav_B", "m3", "vapour cavity volume in chamber B (0 while the oil is liquid)"),
-    )
+    INPUTS = SPEC.inputs
+    OUTPUTS = SPEC.outputs
 
     def build(self, params):
         self.physics = DoubleActingCylinder(params)

@@ -1,21 +1,17 @@
 """FMU adapter: sampled PID controller (Cho 2001 eqs. 3.6/3.7) -- physics in components.controllers."""
-from .base import HydroSlave as Fmi2Slave, Var
+from .base import HydroSlave as Fmi2Slave
+from ..registry import FMUS
 from ..controllers import PID, PID_SPECS
 
 
 class PIDController(Fmi2Slave):
-    description = "Digital PID with derivative filter and anti-windup, sampled at its own period, output held"
+    SPEC = FMUS["PIDController"]
+    description = SPEC.description
     PARAMETERS = PID_SPECS
     PHYSICS = PID
     DEFAULTS = ("cho2001", "pid")
-    INPUTS = (
-        Var("r", "", "reference (unit of the measured quantity)"),
-        Var("y", "", "measurement"),
-    )
-    OUTPUTS = (
-        Var("u", "V", "command (held between samples)"),
-        Var("e", "", "control error r - y at the last sample"),
-    )
+    INPUTS = SPEC.inputs
+    OUTPUTS = SPEC.outputs
 
     def build(self, params):
         self.physics = PID(params)

@@ -1,23 +1,17 @@
 """FMU adapter: rotational load (Kim & Chang 1992 load torque) -- physics in components.loads."""
-from .base import HydroSlave as Fmi2Slave, Var
+from .base import HydroSlave as Fmi2Slave
+from ..registry import FMUS
 from ..loads import ROTATIONAL_SPECS, RotationalLoad as Physics
 
 
 class RotationalLoad(Fmi2Slave):
-    description = "Inertia with a step-profile or external load torque and damping; reports torque and impedance"
+    SPEC = FMUS["RotationalLoad"]
+    description = SPEC.description
     PARAMETERS = ROTATIONAL_SPECS
     PHYSICS = Physics
     DEFAULTS = ("kim1992", "rotational_load")
-    INPUTS = (
-        Var("omega", "rad/s", "shaft speed"),
-        Var("T_ext", "N.m", "external load torque added to the profile"),
-    )
-    OUTPUTS = (
-        Var("T_L", "N.m", "load torque, positive opposing rotation"),
-        Var("b_load", "N.m.s/rad", "load damping dT/domega"),
-        Var("J_load", "kg.m2", "load inertia"),
-        Var("omega_lin", "rad/s", "speed at which T_L was evaluated"),
-    )
+    INPUTS = SPEC.inputs
+    OUTPUTS = SPEC.outputs
 
     def build(self, params):
         self.physics = Physics(params)

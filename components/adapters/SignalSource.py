@@ -1,5 +1,6 @@
 """FMU adapter: a signal source (step, ramp, sine ...) -- physics in components.sources."""
-from .base import HydroSlave as Fmi2Slave, Var
+from .base import HydroSlave as Fmi2Slave
+from ..registry import FMUS
 from ..sources import DEFAULTS, SPECS, from_parameters, rate_from_parameters
 
 
@@ -10,12 +11,11 @@ def _signal_and_rate(params):
 
 
 class SignalSource(Fmi2Slave):
-    description = "Signal source: constant, step, ramp, sine or step-or-sine; output y(t) at the end of each step"
+    SPEC = FMUS["SignalSource"]
+    description = SPEC.description
     PARAMETERS = SPECS
     PHYSICS = staticmethod(_signal_and_rate)
-    OUTPUTS = (Var("y", "", "signal value"),
-               Var("dy_dt", "", "rate of y from the right (unit of y per second; 0 on steps), for a receiver's "
-                                "rate input"))
+    OUTPUTS = SPEC.outputs
 
     @classmethod
     def default_values(cls):

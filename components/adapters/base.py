@@ -34,7 +34,7 @@ import math
 import operator
 import os
 import warnings
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -63,17 +63,7 @@ else:
         from pythonfmu.enums import Fmi2Status as Status
 
 from ..parameters import ParamSpec, ParameterError, ParameterSet, paper_values
-
-
-class Var(NamedTuple):
-    """An input or output of an FMU."""
-
-    name: str
-    unit: str
-    description: str
-    start: float = 0.0
-    minimum: float | None = None
-    maximum: float | None = None
+from ..registry import Var  # noqa: F401  (the adapters' variable type; the tables are in the registry)
 
 
 class FMUInputError(ValueError):

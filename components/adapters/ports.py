@@ -27,8 +27,7 @@ def _vars(suffixes: tuple[str, ...], receiving: bool) -> tuple[Var, ...]:
 
 ORIFICE_OUTPUTS = _vars(("",), receiving=False)
 ORIFICE_INPUTS = _vars(("",), receiving=True)
-CHAMBER_ORIFICE_OUTPUTS = _vars(("A", "B"), receiving=False)
-CHAMBER_ORIFICE_INPUTS = _vars(("A", "B"), receiving=True)
+from ..registry import CHAMBER_ORIFICE_INPUTS, CHAMBER_ORIFICE_OUTPUTS  # noqa: E402,F401  (defined once there)
 
 
 def publish_orifice(slave, port: FlowPort, suffix: str = "", shared: bool = True) -> None:

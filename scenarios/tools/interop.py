@@ -50,15 +50,10 @@ def exported_structure(resolved: ResolvedScenario) -> SystemStructure:
 
 
 def _rate_input(resolved: ResolvedScenario, target: str) -> str | None:
-    """The target FMU's rate companion of an input (``master.rate_companion``), from its adapter's inputs."""
-    import importlib
-
+    """The target FMU's rate input for a signal on ``target`` (``master.rate_companion``: the registry)."""
     from ..master import rate_companion
 
-    inst = target.split(".", 1)[0]
-    fmu = resolved.system.component(inst).fmu
-    cls = getattr(importlib.import_module(f"components.adapters.{fmu}"), fmu)
-    return rate_companion(target, {v.name for v in cls.INPUTS})
+    return rate_companion(target, resolved.system.component(target.split(".", 1)[0]).fmu)
 
 
 def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fmu_dir: Path | None = None) -> Path:
@@ -99,7 +94,11 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
     with tempfile.TemporaryDirectory() as tmp:
         ssd = Path(tmp) / "SystemStructure.ssd"
         e = resolved.experiment
-        write_ssd(structure, ssd, connectors, start_time=e.start_time, stop_time=e.stop_time, sources=sources)
+        descriptions = dict(resolved.scenario.ports)
+        descriptions.update({(c.src, c.dst): f"signal {c.src} -> {c.dst}" for c in structure.connections
+                             if c.src.startswith("src_")})
+        write_ssd(structure, ssd, connectors, start_time=e.start_time, stop_time=e.stop_time, sources=sources,
+                  descriptions=descriptions)
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as z:
             z.write(ssd, "SystemStructure.ssd")
             for comp in structure.components:
