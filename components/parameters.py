@@ -210,6 +210,25 @@ def paper_values(paper: str, section: str, specs: Iterable[ParamSpec]) -> dict[s
     return values
 
 
+def section_overrides(file: str, section: str, specs: Iterable[ParamSpec]) -> dict[str, float]:
+    """The entries of one section of a parameter file that override an FMU's defaults (a scenario's
+    parameter file gives only what it changes, each with its unit and source); units checked."""
+    data = load_paper(file)
+    if section not in data:
+        raise ParameterError(f"{file}.toml has no section [{section}]; sections: {', '.join(sorted(data))}")
+    by_name = {s.name: s for s in specs}
+    values = {}
+    for name, entry in data[section].items():
+        spec = by_name.get(name)
+        if spec is None:
+            raise ParameterError(f"{file}.toml [{section}] {name}: no such parameter; valid: {', '.join(by_name)}")
+        if entry.unit != spec.unit:
+            raise ParameterError(
+                f"{file}.toml [{section}] {name} is given in {entry.unit!r}, the code expects {spec.unit!r}")
+        values[name] = entry.value
+    return values
+
+
 def paper_parameters(paper: str, section: str, specs: Iterable[ParamSpec], **overrides: float) -> ParameterSet:
     """Validated :class:`ParameterSet` from a paper file with optional overrides."""
     specs = tuple(specs)

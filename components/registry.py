@@ -163,6 +163,19 @@ class FmuSpec:
     inputs: tuple[Var, ...]
     outputs: tuple[Var, ...]
     ports: tuple[Port, ...] = field(default_factory=tuple)
+    #: (parameter file, section) that supplies the parameters' start values (components/params/<file>.toml)
+    defaults: tuple[str, str] = ("", "")
+    #: ``module:NAME`` of the parameter specifications (imported on demand by :meth:`parameter_specs`)
+    specs_path: str = ""
+
+    def parameter_specs(self):
+        """The FMU's :class:`~components.parameters.ParamSpec` tuple (from its physics module)."""
+        import importlib
+
+        if not self.specs_path:
+            return ()
+        module, _, attr = self.specs_path.partition(":")
+        return getattr(importlib.import_module(module), attr)
 
     def port(self, name: str) -> Port | None:
         for p in self.ports:
@@ -282,6 +295,7 @@ PROPORTIONAL_VALVE = FmuSpec(
     ),
     ports=(*_work_ports(_V), _signal_in("v_i", "dvi_dt", "solenoid command", optional=False),
            _signal_out("x_s"), _signal_out("v_s"), _signal_out("Q_L")),
+    defaults=("cho2001", "pressure_valve"), specs_path="components.pressure_valve:SPECS",
 )
 
 SERVOVALVE = FmuSpec(
@@ -302,6 +316,7 @@ SERVOVALVE = FmuSpec(
     ),
     ports=(*_work_ports(_V, pressure_rate=False), _signal_in("u", "du_dt", "VCCS command", optional=False),
            _signal_out("x_v"), _signal_out("Q_L")),
+    defaults=("kim1992", "servovalve"), specs_path="components.servovalve:SPECS",
 )
 
 CYLINDER = FmuSpec(
@@ -335,6 +350,7 @@ CYLINDER = FmuSpec(
     ports=(*_work_ports(_C), Port("rod", "translational", _A, _ROD_MEMBERS, "piston rod: motion out, load back"),
            _signal_out("y"), _signal_out("v"), _signal_out("F"), _signal_out("p_A"), _signal_out("p_B"),
            _signal_out("p_L"), _signal_out("V_cav_A"), _signal_out("V_cav_B")),
+    defaults=("cho2001", "cylinder"), specs_path="components.cylinder:SPECS",
 )
 
 GEAR_MOTOR = FmuSpec(
@@ -361,6 +377,7 @@ GEAR_MOTOR = FmuSpec(
     ports=(*_work_ports(_C), Port("shaft", "rotational", _A, _SHAFT_MEMBERS, "motor shaft: speed out, load back"),
            _signal_out("omega"), _signal_out("theta"), _signal_out("p_A"), _signal_out("p_B"),
            _signal_out("p_L"), _signal_out("torque")),
+    defaults=("kim1992", "gear_motor"), specs_path="components.gear_motor:SPECS",
 )
 
 TRANSLATIONAL_LOAD = FmuSpec(
@@ -384,6 +401,7 @@ TRANSLATIONAL_LOAD = FmuSpec(
     ),
     ports=(Port("flange", "translational", _L, _ROD_MEMBERS, "attached to an actuator's rod", optional=False),
            _signal_in("F_ext", "dFext_dt", "external force"), _signal_out("F_load")),
+    defaults=("cho2001", "translational_load"), specs_path="components.loads:TRANSLATIONAL_SPECS",
 )
 
 ROTATIONAL_LOAD = FmuSpec(
@@ -401,6 +419,7 @@ ROTATIONAL_LOAD = FmuSpec(
     ),
     ports=(Port("flange", "rotational", _L, _SHAFT_MEMBERS, "attached to a motor's shaft", optional=False),
            _signal_in("T_ext", None, "external torque"), _signal_out("T_L")),
+    defaults=("kim1992", "rotational_load"), specs_path="components.loads:ROTATIONAL_SPECS",
 )
 
 PID_CONTROLLER = FmuSpec(
@@ -416,6 +435,7 @@ PID_CONTROLLER = FmuSpec(
     ),
     ports=(_signal_in("r", None, "reference", optional=False), _signal_in("y", None, "measurement", optional=False),
            _signal_out("u"), _signal_out("e")),
+    defaults=("cho2001", "pid"), specs_path="components.controllers:PID_SPECS",
 )
 
 STATE_FEEDBACK_CONTROLLER = FmuSpec(
@@ -437,6 +457,7 @@ STATE_FEEDBACK_CONTROLLER = FmuSpec(
     ports=(_signal_in("r", None, "speed reference", optional=False),
            _signal_in("y", None, "measured speed", optional=False), _signal_in("T_L", None, "load torque"),
            _signal_out("u"), _signal_out("v"), _signal_out("z1_hat"), _signal_out("z2_hat"), _signal_out("z3_hat")),
+    defaults=("kim1992", "state_feedback"), specs_path="components.kim_controller:SPECS",
 )
 
 SIGNAL_SOURCE = FmuSpec(
@@ -447,6 +468,7 @@ SIGNAL_SOURCE = FmuSpec(
              Var("dy_dt", "", "rate of y from the right (unit of y per second; 0 on steps), for a receiver's "
                               "rate input")),
     ports=(_signal_out("y", "dy_dt", "the signal and its rate"),),
+    defaults=("", ""), specs_path="components.sources:SPECS",
 )
 
 #: every FMU of the project by name, in the order of :data:`components.adapters.FMU_NAMES`

@@ -29,6 +29,10 @@ The plain file format is TOML (``scenarios/circuits/<name>.toml``)::
     cylinder = "Cylinder"
     load = { fmu = "TranslationalLoad", mass = 20.0, stiffness = 0.0 }
     controller = { fmu = "PIDController", kp = 100.0 }
+
+A part's ``parameters = "file"`` takes its parameter values from ``components/params/<file>.toml``, the
+section named like the FMU's own (``[servovalve]``, ``[cylinder]``, ``[pid]`` ...; ``section = "..."`` for
+another), where each entry carries its unit and source; numbers in the part's table come on top.
 """
 from __future__ import annotations
 
@@ -96,15 +100,35 @@ class Circuit:
         self.connections: list[PortConnection] = []
 
     # --- building --------------------------------------------------------------------------------------------
-    def add(self, name: str, fmu: str, **parameters: float) -> "Circuit":
-        """Add part ``name`` made of FMU ``fmu`` with parameter overrides (SI units)."""
+    def add(self, name: str, fmu: str, parameter_file: str | None = None, section: str | None = None,
+            **parameters: float) -> "Circuit":
+        """Add part ``name`` made of FMU ``fmu`` with parameter overrides (SI units).
+
+        ``parameter_file``: a file of ``components/params`` whose section ``section`` (default: the FMU's
+        own section name, e.g. ``servovalve``) overrides the FMU's paper defaults, each entry with its unit
+        and source; keyword overrides come on top."""
         if not name.isidentifier():
             raise CircuitError(f"part name {name!r} must be an identifier (letters, digits, _)")
         if name in self.parts:
             raise CircuitError(f"part {name!r} is added twice")
         if fmu not in FMUS:
             raise CircuitError(f"part {name}: unknown FMU {fmu!r}; valid: {', '.join(FMUS)}")
-        self.parts[name] = Part(name, fmu, {k: float(v) for k, v in parameters.items()})
+        values: dict[str, float] = {}
+        spec = FMUS[fmu]
+        if parameter_file:
+            from components.parameters import ParameterError, section_overrides
+
+            try:
+                values = section_overrides(parameter_file, section or spec.defaults[1] or fmu.lower(),
+                                           spec.parameter_specs())
+            except ParameterError as exc:
+                raise CircuitError(f"part {name}: {exc}") from None
+        known = {p.name for p in spec.parameter_specs()}
+        for k, v in parameters.items():
+            if k not in known:
+                raise CircuitError(f"part {name}: {fmu} has no parameter {k!r}; valid: {', '.join(sorted(known))}")
+            values[k] = float(v)
+        self.parts[name] = Part(name, fmu, values)
         return self
 
     def connect(self, a: str, b: str) -> "Circuit":
@@ -269,11 +293,11 @@ class Circuit:
             if isinstance(value, str):
                 c.add(pname, value)
             elif isinstance(value, dict) and isinstance(value.get("fmu"), str):
-                params = {k: v for k, v in value.items() if k != "fmu"}
+                params = {k: v for k, v in value.items() if k not in ("fmu", "parameters", "section")}
                 for k, v in params.items():
                     if not isinstance(v, (int, float)) or isinstance(v, bool):
                         raise CircuitError(f"{where}: parts.{pname}.{k} = {v!r} is not a number")
-                c.add(pname, value["fmu"], **params)
+                c.add(pname, value["fmu"], value.get("parameters"), value.get("section"), **params)
             else:
                 raise CircuitError(f"{where}: parts.{pname} must be an FMU name or a table with fmu = \"...\"")
         conns = raw.get("connections", [])

@@ -14,7 +14,7 @@ class Cylinder(Fmi2Slave):
     NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = DoubleActingCylinder
-    DEFAULTS = ("cho2001", "cylinder")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

@@ -9,7 +9,7 @@ class PIDController(Fmi2Slave):
     description = SPEC.description
     PARAMETERS = PID_SPECS
     PHYSICS = PID
-    DEFAULTS = ("cho2001", "pid")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

@@ -11,7 +11,7 @@ class ProportionalValve(Fmi2Slave):
     NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = ProportionalPressureValve
-    DEFAULTS = ("cho2001", "pressure_valve")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

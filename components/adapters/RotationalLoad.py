@@ -9,7 +9,7 @@ class RotationalLoad(Fmi2Slave):
     description = SPEC.description
     PARAMETERS = ROTATIONAL_SPECS
     PHYSICS = Physics
-    DEFAULTS = ("kim1992", "rotational_load")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

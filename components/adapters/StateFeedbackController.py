@@ -10,7 +10,7 @@ class StateFeedbackController(Fmi2Slave):
     NUMPY_PHYSICS = True
     PARAMETERS = SPECS
     PHYSICS = StateFeedback
-    DEFAULTS = ("kim1992", "state_feedback")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

@@ -9,7 +9,7 @@ class TranslationalLoad(Fmi2Slave):
     description = SPEC.description
     PARAMETERS = TRANSLATIONAL_SPECS
     PHYSICS = Physics
-    DEFAULTS = ("cho2001", "translational_load")
+    DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 

@@ -24,6 +24,9 @@ def test_adapters_take_their_tables_from_the_registry(name):
     assert tuple(cls.INPUTS) == FMUS[name].inputs
     assert tuple(cls.OUTPUTS) == FMUS[name].outputs
     assert cls.description == FMUS[name].description
+    assert tuple(cls.PARAMETERS) == tuple(FMUS[name].parameter_specs())
+    if name != "SignalSource":            # its defaults are the signal module's, not a parameter file's
+        assert cls.DEFAULTS == FMUS[name].defaults
 
 
 def test_jacobian_inputs_are_the_non_value_members():
@@ -182,3 +185,13 @@ def test_an_undriven_command_is_refused_before_any_fmu_is_loaded():
     sc = c.scenario(0.1, 1e-4, inputs={"valve.u": {"type": "step", "time": 0.0, "final": 1.0}}, outputs=["cyl.y"])
     assert sc.experiment.order == [["valve", "load"], ["cyl"]]
     assert sc.ports[("valve.Q_A", "cyl.Q_A")] == "valve.A -> cyl.A"
+
+
+def test_a_part_takes_its_parameters_from_a_parameter_file():
+    with pytest.raises(CircuitError, match=r"part valve: cho2001.toml \[pressure_valve\] discharge_coefficient: no such"):
+        Circuit("x").add("valve", "Servovalve", "cho2001", "pressure_valve")
+    with pytest.raises(CircuitError, match="part valve: Servovalve has no parameter 'gain'"):
+        Circuit("x").add("valve", "Servovalve", gain=1.0)
+    c = Circuit("x").add("valve", "Servovalve", "kim1992", time_constant=5e-3)
+    assert c.parts["valve"].parameters["supply_pressure"] == 7.0e6
+    assert c.parts["valve"].parameters["time_constant"] == 5e-3
