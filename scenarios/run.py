@@ -19,7 +19,7 @@ import numpy as np
 from .catalogue import ResolvedScenario, resolve_scenario
 from . import files
 from .master import CosimResult, Master, RunInterrupted
-from .model import ScenarioError
+from .model import Scenario, ScenarioError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_FMU_DIR = ROOT / "fmus"
@@ -137,9 +137,12 @@ def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=N
     return _add_derived(resolved, result)
 
 
-def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, outputs: list[str] | None = None,
+def run(name: "str | Scenario", fmu_dir: Path | str | None = None, progress: bool = False, outputs: list[str] | None = None,
         **overrides: Any) -> CosimResult:
     """Run scenario ``name`` with overrides (named parameters, ``stop_time``, ``step_size`` ...).
+
+    ``name``: a scenario of ``scenarios/experiments``, the path of an experiment file (``.toml``), or a
+    :class:`~scenarios.model.Scenario` (e.g. from :meth:`scenarios.circuit.Circuit.scenario`).
 
     Dotted keys (``controller.kp``) can be passed as ``**{"controller.kp": 1e-3}``.  ``outputs`` adds
     variables to record (``["cylinder.p_A", "valve.v_s"]``, or ``["all"]``: every output and driven input).
@@ -148,7 +151,7 @@ def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, ou
     if outputs:
         overrides = dict(overrides, outputs=list(outputs))
     resolved = resolve_scenario(name, overrides)
-    bar = Progress(name) if progress else None
+    bar = Progress(resolved.scenario.name) if progress else None
     return simulate(resolved, fmu_dir, bar)
 
 
@@ -245,6 +248,7 @@ def run_to_files(name: str, out: Path, overrides: dict[str, Any], fmu_dir: Path 
     raises :class:`scenarios.files.WriteError` naming the file and leaves an earlier run's three files as
     they were, never a new CSV beside an old meta and plot."""
     resolved = resolve_scenario(name, overrides)
+    name = resolved.scenario.name          # an experiment file given by its path: its stem
     bar = Progress(name) if show_progress else None
     try:
         result = simulate(resolved, fmu_dir, bar, stop)

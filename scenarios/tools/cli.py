@@ -70,19 +70,20 @@ def _write_failed(exc: OSError, out: Path) -> OutputError:
 def cmd_run(args) -> int:
     overrides = _with_outputs(_parse_sets(args.set), args)
     out = _writable(args.out)
+    name = Path(args.name).stem if args.name.endswith(".toml") else args.name     # the files' stem
     with files.StopFlag() as stop:
         try:
             result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet,
                                   stop=stop)
         except RunInterrupted as exc:
-            raise _interrupted(stop, exc, out / (args.name + ".csv")) from None
+            raise _interrupted(stop, exc, out / (name + ".csv")) from None
         except files.WriteError as exc:
             raise _write_failed(exc, out) from None
     if result.error:
-        print(f"error: {result.error} (rows up to the failure in {out / (args.name + '.csv')})", file=sys.stderr)
+        print(f"error: {result.error} (rows up to the failure in {out / (name + '.csv')})", file=sys.stderr)
         return 1
     if not args.quiet:
-        print(f"wrote {out / (args.name + '.csv')} and {out / (args.name + '.png')} "
+        print(f"wrote {out / (name + '.csv')} and {out / (name + '.png')} "
               f"({result.steps} steps, {result.wall_time:.2f} s wall)")
     return 0
 
@@ -307,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("run", help="run one scenario, write NAME.csv and NAME.png",
                         description="Run a scenario; write DIR/NAME.csv (time first, SI units; units in "
                                     "NAME.meta.json) and DIR/NAME.png.")
-    pr.add_argument("name", help="scenario name (see: python -m scenarios list)")
+    pr.add_argument("name", help="scenario name (see: hydroservo list) or the path of an experiment file NAME.toml")
     pr.add_argument("--output", action="append", metavar="INSTANCE.VARIABLE",
                     help="also record this variable (repeatable; 'all': every output and driven input)")
     pr.add_argument("--set", action="append", metavar="KEY=VALUE",
