@@ -499,6 +499,35 @@ def jacobian_inputs(name: str) -> frozenset[str]:
     return frozenset(out)
 
 
+def inputs_in(name: str, categories) -> frozenset[str]:
+    """The port-member inputs of FMU ``name`` whose role is of one of ``categories`` (``value``, ``point``,
+    ``slope``, ``rate``, ``time``, ``edge``)."""
+    spec = fmu(name)
+    inputs = {v.name for v in spec.inputs}
+    return frozenset(var for port in spec.ports for role, var in port.members
+                     if var in inputs and port.port_kind.role(role).category in categories)
+
+
+#: named couplings: the member categories a host connects
+COUPLING_CATEGORIES = {
+    "interface_jacobian": frozenset(CATEGORIES),
+    "zoh": frozenset({"value", "point"}),
+}
+
+
+def coupling_categories(coupling: str) -> frozenset[str]:
+    """The member categories of a coupling: a name of :data:`COUPLING_CATEGORIES` or categories joined
+    with ``+`` (``value+point+slope``: values and slopes, no rates, times or orifice edges)."""
+    if coupling in COUPLING_CATEGORIES:
+        return COUPLING_CATEGORIES[coupling]
+    parts = frozenset(p.strip() for p in coupling.split("+"))
+    bad = sorted(parts - set(CATEGORIES))
+    if bad or "value" not in parts:
+        raise ValueError(f"coupling {coupling!r}: valid: {', '.join(COUPLING_CATEGORIES)}, or member categories "
+                         f"joined with + ({', '.join(CATEGORIES)}; value always)")
+    return parts
+
+
 def rate_input(name: str, variable: str) -> str | None:
     """The rate input of FMU ``name`` that belongs to its signal input ``variable`` (``v_i`` -> ``dvi_dt``), if
     it has one: a signal driving ``variable`` drives it with the signal's rate."""

@@ -191,7 +191,8 @@ def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
             for p in scenario.parameters.values()]
     rows += [("stop_time", f"{e.stop_time:g}", "s", "end of the run"),
              ("step_size", f"{e.step_size:g}", "s", "plant communication step"),
-             ("coupling", "interface_jacobian", "", "interface_jacobian | zoh"),
+             ("coupling", "interface_jacobian", "", "interface_jacobian | zoh | categories joined by + "
+                                                         "(value+point+slope+rate+time+edge)"),
              ("outputs", "", "", "extra variables to record: instance.variable,... or all"),
              ("order", "experiment", "", "experiment (valves before what they feed) | jacobi (every component in "
                                          "one group, as libcosim and FMPy's SSP runner step them)")]

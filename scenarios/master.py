@@ -33,7 +33,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 
-from components.registry import FMUS, jacobian_inputs, rate_input
+from components.registry import CATEGORIES, FMUS, coupling_categories, inputs_in, jacobian_inputs, rate_input
 
 from .instances import POOL, FMUFile, Instance
 from .model import Experiment, ScenarioError, SystemStructure
@@ -169,13 +169,16 @@ class Master:
     fmu_dir : Path
         Folder holding ``<FMU name>.fmu``.
     coupling : str
-        ``"interface_jacobian"`` or ``"zoh"``.
+        ``"interface_jacobian"`` (every port member), ``"zoh"`` (values and operating points only), or member
+        categories joined with ``+`` (:func:`components.registry.coupling_categories`).
     """
 
     def __init__(self, system: SystemStructure, experiment: Experiment, fmu_dir: Path,
                  coupling: str = "interface_jacobian"):
-        if coupling not in COUPLINGS:
-            raise ScenarioError(f"unknown coupling {coupling!r}; valid: {', '.join(COUPLINGS)}")
+        try:
+            self.categories = coupling_categories(coupling)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
         self.system, self.experiment, self.coupling = system, experiment, coupling
         self.fmu_dir = Path(fmu_dir)
         self._check_experiment()
@@ -218,13 +221,16 @@ class Master:
                     self.slot[f"{inst.name}.{v.name}"] = len(self.slot)
         drivers: dict[str, object] = {}
         fmu_of = {comp.name: comp.fmu for comp in self.system.components}
-        jacobian = {name: jacobian_inputs(f) if f in FMUS else JACOBIAN_INPUTS for name, f in fmu_of.items()}
+        # the port members a coupling leaves out (zoh: every slope, rate, time and orifice edge)
+        left_out = set(CATEGORIES) - self.categories
+        dropped = {name: (inputs_in(f, left_out) if f in FMUS else (JACOBIAN_INPUTS if left_out else frozenset()))
+                   for name, f in fmu_of.items()}
         for c in self.system.connections:
             si, sv = _split(c.src)
             di, dv = _split(c.dst)
             self._instance(si).var(sv, ("output",))
             self._instance(di).var(dv, ("input",))
-            if self.coupling == "zoh" and dv in jacobian[di]:
+            if dv in dropped[di]:
                 continue
             if c.dst in drivers:
                 raise ScenarioError(f"input {c.dst} is driven twice")
@@ -241,7 +247,7 @@ class Master:
             drivers[target] = fn
         for target, sig in e.inputs.items():           # an input's rate companion follows its signal
             companion = rate_companion(target, fmu_of[_split(target)[0]])
-            if companion and companion not in drivers and self.coupling != "zoh":
+            if companion and companion not in drivers and "rate" in self.categories:
                 fn = make_signal_rate(sig)
                 self.signal_fns[companion] = fn
                 self.slot[companion] = len(self.slot)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from components.registry import coupling_categories
 from components.sources import KINDS
 
 from ..catalogue import ResolvedScenario, resolve_scenario
@@ -44,7 +45,8 @@ def exported_structure(resolved: ResolvedScenario) -> SystemStructure:
         comps.append(ComponentSpec(source_name(target), "SignalSource", params))
         conns.append(Connection(f"{source_name(target)}.y", target))
         companion = _rate_input(resolved, target)
-        if companion and resolved.coupling != "zoh" and not any(c.dst == companion for c in conns):
+        if companion and "rate" in coupling_categories(resolved.coupling) and \
+                not any(c.dst == companion for c in conns):
             conns.append(Connection(f"{source_name(target)}.dy_dt", companion))
     return SystemStructure(sysm.name, comps, conns, sysm.description)
 

@@ -195,3 +195,26 @@ def test_a_part_takes_its_parameters_from_a_parameter_file():
     c = Circuit("x").add("valve", "Servovalve", "kim1992", time_constant=5e-3)
     assert c.parts["valve"].parameters["supply_pressure"] == 7.0e6
     assert c.parts["valve"].parameters["time_constant"] == 5e-3
+
+
+@pytest.mark.parametrize("coupling, left_out", [
+    ("zoh", {"dQA_dpA", "dQA_dt", "t_Q", "kSA", "orifice", "k_load", "dF_dt", "t_F"}),
+    ("value+point+slope", {"dQA_dt", "t_Q", "kSA", "orifice", "dF_dt", "t_F"}),
+    ("value+point+slope+rate+time", {"kSA", "dkSA_dt", "pS", "orifice"}),
+    ("interface_jacobian", set()),
+])
+def test_a_coupling_names_the_member_categories_it_connects(coupling, left_out):
+    from components.registry import CATEGORIES, coupling_categories, inputs_in
+
+    dropped = inputs_in("Cylinder", set(CATEGORIES) - coupling_categories(coupling))
+    assert left_out <= dropped
+    assert not dropped & {"Q_A", "p_A_lin", "F_load", "y_lin", "m_load"}
+    if coupling == "interface_jacobian":
+        assert dropped == frozenset()
+
+
+def test_an_unknown_coupling_is_refused_with_the_valid_ones():
+    from components.registry import coupling_categories
+
+    with pytest.raises(ValueError, match="value always"):
+        coupling_categories("slope+rate")
