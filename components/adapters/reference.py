@@ -87,9 +87,39 @@ def page(name: str) -> str:
             first = _fmt(float(var.start)) if start else "calculated"
             lines.append(f"| `{var.name}` | {var.unit or '-'} | {_fmt(var.minimum)} | {_fmt(var.maximum)} | {first} | "
                          f"{_cell(var.description)} |")
+    lines += _ports(name)
     lines += ["", "Outputs are computed at the end of each step (and, in initialisation mode, from the "
               "parameters and inputs set so far); they depend on no input directly.", ""]
     return "\n".join(lines)
+
+
+def _ports(name: str) -> list[str]:
+    """The page's Ports section, from :mod:`components.registry`."""
+    from ..registry import FMUS
+
+    spec = FMUS[name]
+    physical = [p for p in spec.ports if p.kind != "signal"]
+    signals = [p for p in spec.ports if p.kind == "signal"]
+    lines = ["", "## Ports", "", "Connect a port with one connection in a circuit (`scenarios/circuits/*.toml`, "
+             "[docs/ports.md](../ports.md)); another tool connects its members one by one.", ""]
+    for port in physical:
+        need = "optional" if port.optional else "must be connected"
+        lines += [f"### `{port.name}`: {port.kind}, {port.side} side ({need})", "", port.description + ".", "",
+                  "| role | variable | direction | category |", "|---|---|---|---|"]
+        kind = port.port_kind
+        for role, var in port.members:
+            r = kind.role(role)
+            direction = "out" if r.source == port.side else "in"
+            lines.append(f"| {role} | `{var}` | {direction} | {r.category} |")
+        lines.append("")
+    if signals:
+        lines += ["Signal ports (one value; a rate input, where there is one, takes the source's rate):", ""]
+        for port in signals:
+            rate = port.variable("rate")
+            extra = f", rate `{rate}`" if rate else ""
+            need = "" if port.optional or port.side == "out" else " (must be driven)"
+            lines.append(f"- `{port.name}`: {'input' if port.side == 'in' else 'output'}{extra}{need}")
+    return lines
 
 
 def index() -> str:
