@@ -30,6 +30,7 @@ def export_container(name: str, out: Path, overrides: dict[str, Any] | None = No
 
     fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
     resolved = resolve_scenario(name, overrides or {})
+    name = resolved.scenario.name          # an experiment file given by its path: its stem
     structure = exported_structure(resolved)
     e = resolved.experiment
     with tempfile.TemporaryDirectory() as tmp:

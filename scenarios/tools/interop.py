@@ -66,6 +66,7 @@ def export_ssp(name: str, out: Path, overrides: dict[str, Any] | None = None, fm
 
     fmu_dir = Path(fmu_dir or DEFAULT_FMU_DIR)
     resolved = resolve_scenario(name, overrides or {})
+    name = resolved.scenario.name          # an experiment file given by its path: its stem
     structure = exported_structure(resolved)
     # declare only the connected inputs and outputs: FMPy's simulate_ssp drives every declared input and
     # mis-assigns values to unconnected ones (seen: load.T_ext received load.omega)
