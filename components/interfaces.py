@@ -102,6 +102,18 @@ class FlowPort:
         return self.dq_dt
 
 
+@dataclass(frozen=True)
+class ValveFlows:
+    """Net chamber flows of a 4-way valve at one spool position and chamber pressures, with their slopes."""
+
+    q_a: float        #: net flow into chamber A [m^3/s]
+    q_b: float        #: net flow into chamber B [m^3/s]
+    dq_a_dp_a: float  #: dQ_A/dp_A [m^3/(s*Pa)] (<= 0)
+    dq_b_dp_b: float  #: dQ_B/dp_B [m^3/(s*Pa)] (<= 0)
+    dq_a_dx: float    #: dQ_A/dx (x the spool state: x_s [m] -> m^2/s, x_v [A] -> m^3/(s*A))
+    dq_b_dx: float    #: dQ_B/dx
+
+
 def evaluation_offset(t_q: float, t: float, h: float) -> float:
     """``tau_lin`` of a port evaluated at time ``t_q``, for a receiver stepping from ``t`` by ``h`` [s].
 

@@ -31,13 +31,11 @@ and raises ``P_L = p_A - p_B``; flows are positive *into* the chambers.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.linalg import expm
 
 from .hydraulics import orifice_flow
-from .interfaces import FlowPort
+from .interfaces import FlowPort, ValveFlows
 from .parameters import ParamSpec, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
 SPECS: tuple[ParamSpec, ...] = (
@@ -54,18 +52,6 @@ SPECS: tuple[ParamSpec, ...] = (
     anyreal("solenoid_force_gain", "N/V", "K_A*K_sol: solenoid force per command volt"),
     positive("transition_pressure", "Pa", "laminar/turbulent transition pressure of the orifice law"),
 )
-
-
-@dataclass(frozen=True)
-class ValveFlows:
-    """Flows of the valve at one spool position and chamber pressures."""
-
-    q_a: float        #: net flow into chamber A [m^3/s]
-    q_b: float        #: net flow into chamber B [m^3/s]
-    dq_a_dp_a: float  #: dQ_A/dp_A [m^3/(s*Pa)] (<= 0)
-    dq_b_dp_b: float  #: dQ_B/dp_B [m^3/(s*Pa)] (<= 0)
-    dq_a_dx: float    #: dQ_A/dx_s [m^2/s]
-    dq_b_dx: float    #: dQ_B/dx_s [m^2/s]
 
 
 def default_parameters(**overrides: float) -> ParameterSet:
