@@ -18,6 +18,10 @@ Brunovsky triple integrator (21) ``z1' = z2, z2' = z3, z3' = v`` with
 the controller has no direct feedthrough from the measurement, which is why
 the paper can compute it within a sample.
 
+The controller's plant model is the paper's load-port form (states ``omega, P_L, x_v``; eq. 2 by
+:meth:`components.servovalve.Servovalve.flow`, eq. 3 with ``V_t/(4 beta_e)``): the two-chamber servovalve and
+gear motor equal it exactly while ``p_A + p_B = P_s + P_T`` (see :mod:`components.servovalve`).
+
 Modes (parameter ``mode``):
 
 0. ``feedback_linearization`` -- Model #2: ``v = a(x) + b(x) u`` from the plant
@@ -53,7 +57,7 @@ MODES = ("feedback_linearization", "taylor", "taylor_integral")
 #: normalised ITAE characteristic polynomials (Franklin, Powell & Emami-Naeini; eq. 37)
 ITAE = {3: (1.0, 1.75, 2.15, 1.0), 4: (1.0, 2.1, 3.4, 2.7, 1.0)}
 
-_SKIP = {"initial_speed", "initial_pressure", "initial_spool", "max_internal_step"}
+_SKIP = {"initial_speed", "initial_pressure_a", "initial_pressure_b", "initial_spool", "max_internal_step"}
 #: the plant model inside the controller (nominal values; perturb them for robustness studies)
 MODEL_SPECS = tuple(ParamSpec("valve_" + s.name, s.unit, "model: " + s.description, s.minimum, s.maximum,
                               s.strict_min) for s in VALVE_SPECS if s.name not in _SKIP) + \
@@ -170,8 +174,8 @@ class StateFeedback(SampledController):
         self.mode = int(mode)
         h = params.sample_time
         self.valve = Servovalve(_sub(params, "valve_", VALVE_SPECS, initial_spool=0.0))
-        self.motor = GearMotor(_sub(params, "motor_", MOTOR_SPECS, initial_speed=0.0, initial_pressure=0.0,
-                                    max_internal_step=1e-4))
+        self.motor = GearMotor(_sub(params, "motor_", MOTOR_SPECS, initial_speed=0.0, initial_pressure_a=0.0,
+                                    initial_pressure_b=0.0, max_internal_step=1e-4))
         self.j_total = params.motor_rotor_inertia + params.load_inertia
         self.phi, self.gamma, self.hvec = triple_integrator(h)
         self.L, self.K, self.k_int, self.N = design(h, params.omega_c, params.omega_e, self.mode)
