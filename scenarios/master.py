@@ -38,8 +38,8 @@ from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal, make_signal_rate
 
 #: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
-JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "t_F", "k_load", "b_load", "dF_dt",
-                             "kS", "dkS_dt", "kT", "dkT_dt", "kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB",
+JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "t_Q", "t_F", "k_load", "b_load", "dF_dt",
+                             "kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB",
                              "dkSB_dt", "kTB", "dkTB_dt", "pS", "pT", "p_tr", "orifice",
                              "dpA_dt", "dpB_dt"})
 COUPLINGS = ("interface_jacobian", "zoh")

@@ -240,7 +240,8 @@ class ChoReference(_Base):
 
 
 class KimReference(_Base):
-    """Servovalve + gear motor + rotational load (+ controller): state ``(x_v, omega, P_L, theta)``."""
+    """Servovalve + two-chamber gear motor + rotational load (+ controller): state
+    ``(x_v, omega, p_A, p_B, theta)``; the valve's port flows evaluated at the current chamber pressures."""
 
     command_input = "servovalve.u"
 
@@ -258,23 +259,30 @@ class KimReference(_Base):
         return [self.valve.params.initial_spool, *self.motor.initial_state()]
 
     def atol(self):
-        return np.array([1e-10, 1e-7, 1e-1, 1e-7])
+        return np.array([1e-10, 1e-7, 1e-1, 1e-1, 1e-7])
 
     def events(self):
         p = self.load.params
         return [p.step_on, p.step_off]
 
-    def rhs(self, t, x, u):
-        x_v, w, p, th = x
-        q, _, _ = self.valve.flow(x_v, p)
+    def _derivatives(self, t, x, u):
+        x_v, w, pa, pb, th = x
+        f = self.valve.flows(x_v, pa, pb)
         load = self.load.port(t, w)
-        d = self.motor.rhs((w, p, th), 0.0, FlowPort(q, 0.0, p), RotationalLoadPort(load.torque, 0.0, load.inertia, w))
-        return [self.valve.spool_rate(x_v, u), d[0], d[1], d[2]]
+        return self.motor.rhs((w, pa, pb, th), 0.0, FlowPort(f.q_a, 0.0, pa), FlowPort(f.q_b, 0.0, pb),
+                              RotationalLoadPort(load.torque, 0.0, load.inertia, w)), f
+
+    def rhs(self, t, x, u):
+        d, _ = self._derivatives(t, x, u)
+        return [self.valve.spool_rate(x[0], u), *d]
 
     def values(self, t, x, u):
-        x_v, w, p, th = x
-        out = {"servovalve.x_v": x_v, "servovalve.u": u, "motor.omega": w, "motor.p_L": p, "motor.theta": th,
-               "motor.torque": self.motor.dm * p, "load.T_L": self.load.torque(t, w), "controller.u": u}
+        x_v, w, pa, pb, th = x
+        d, f = self._derivatives(t, x, u)
+        out = {"servovalve.x_v": x_v, "servovalve.u": u, "servovalve.Q_A": f.q_a, "servovalve.Q_B": f.q_b,
+               "servovalve.Q_L": 0.5 * (f.q_a - f.q_b), "motor.omega": w, "motor.p_A": pa, "motor.p_B": pb,
+               "motor.p_L": pa - pb, "motor.theta": th, "motor.torque": self.motor.dm * (pa - pb),
+               "motor.dpA_dt": d[1], "motor.dpB_dt": d[2], "load.T_L": self.load.torque(t, w), "controller.u": u}
         fn = self.signals.get("controller.r")
         if fn is not None:
             out["controller.r"] = fn(t)

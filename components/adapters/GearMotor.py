@@ -1,23 +1,28 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
 from .base import HydroSlave as Fmi2Slave, Var
-from .ports import ORIFICE_INPUTS, orifice_fields
+from .ports import CHAMBER_ORIFICE_INPUTS, orifice_fields
 from ..gear_motor import SPECS, GearMotor as Physics
 from ..interfaces import FlowPort, RotationalLoadPort, evaluation_offset
 
 
 class GearMotor(Fmi2Slave):
-    description = "Gear motor with compressible volume, nonlinear leakage and friction (Kim & Chang 1992)"
+    description = ("Gear motor with two compressible chambers, nonlinear internal leakage and friction "
+                   "(Kim & Chang 1992)")
     PARAMETERS = SPECS
     PHYSICS = Physics
     DEFAULTS = ("kim1992", "gear_motor")
     INPUTS = (
-        Var("Q_L", "m3/s", "valve load flow at p_lin"),
-        Var("dQ_dp", "m3/(s.Pa)", "valve slope dQ_L/dP_L (0: plain exchange)"),
-        Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
-        Var("dQ_dt", "m3/s2", "rate of change of Q_L"),
-        Var("t_Q", "s", "time at which Q_L was evaluated (not connected, or at most the step start: at the step "
-                        "start)"),
-        *ORIFICE_INPUTS,
+        Var("Q_A", "m3/s", "flow into chamber A at p_A_lin"),
+        Var("Q_B", "m3/s", "flow into chamber B at p_B_lin"),
+        Var("dQA_dpA", "m3/(s.Pa)", "supply slope dQ_A/dp_A (0: plain exchange)"),
+        Var("dQB_dpB", "m3/(s.Pa)", "supply slope dQ_B/dp_B (0: plain exchange)"),
+        Var("p_A_lin", "Pa", "pressure at which Q_A was evaluated"),
+        Var("p_B_lin", "Pa", "pressure at which Q_B was evaluated"),
+        Var("dQA_dt", "m3/s2", "rate of change of Q_A"),
+        Var("dQB_dt", "m3/s2", "rate of change of Q_B"),
+        Var("t_Q", "s", "time at which Q_A, Q_B were evaluated (not connected, or at most the step start: at the "
+                        "step start)"),
+        *CHAMBER_ORIFICE_INPUTS,
         Var("T_L", "N.m", "load torque at omega_lin, positive opposing rotation"),
         Var("b_load", "N.m.s/rad", "load damping dT/domega"),
         Var("J_load", "kg.m2", "load inertia turning with the shaft", 0.0, 0.0),
@@ -25,9 +30,13 @@ class GearMotor(Fmi2Slave):
     )
     OUTPUTS = (
         Var("omega", "rad/s", "shaft speed"),
-        Var("p_L", "Pa", "load pressure"),
+        Var("p_A", "Pa", "chamber-A pressure (gauge)"),
+        Var("p_B", "Pa", "chamber-B pressure (gauge)"),
+        Var("p_L", "Pa", "load pressure p_A - p_B"),
         Var("theta", "rad", "shaft angle"),
         Var("torque", "N.m", "hydraulic torque D_m p_L"),
+        Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for a valve's spool)"),
+        Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for a valve's spool)"),
     )
 
     def build(self, params):
@@ -35,18 +44,23 @@ class GearMotor(Fmi2Slave):
         self.x = self.physics.initial_state()
         self._publish()
 
-    def _publish(self):
-        self.omega, self.p_L, self.theta = self.x
+    def _ports(self, tau_q: float = 0.0):
+        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
+        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
+        return qa, qb, RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
+
+    def _publish(self, h: float = 0.0, tau_q: float = 0.0):
+        self.omega, self.p_A, self.p_B, self.theta = self.x
+        self.p_L = self.p_A - self.p_B
         self.torque = self.physics.dm * self.p_L
+        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q))
 
     def advance(self, t, h):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
-        q = FlowPort(self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt, evaluation_offset(self.t_Q, t, h),
-                     **orifice_fields(self))
-        load = RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
-        self.x = self.physics.step(self.x, h, q, load)
-        self._publish()
+        tau_q = evaluation_offset(self.t_Q, t, h)
+        self.x = self.physics.step(self.x, h, *self._ports(tau_q))
+        self._publish(h, tau_q)
 
     def internal_state(self):
         return list(self.x)

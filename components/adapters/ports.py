@@ -1,6 +1,6 @@
 """The orifice form of a hydraulic port as FMU variables (see :class:`components.interfaces.FlowPort`).
 
-A valve publishes its metering edges (``ORIFICE_OUTPUTS``, or per chamber with a suffix) and the receiver
+A valve publishes the metering edges of its work ports A and B (``CHAMBER_ORIFICE_OUTPUTS``) and the receiver
 evaluates them at its own pressure inside its step: exact where a linearised flow is not (near the supply
 or tank pressure, where the orifice law bends sharply).  ``orifice = 0`` (not connected): the receiver uses
 the linear fields ``Q``, ``dQ/dp``, ``dQ/dt``.
@@ -25,8 +25,6 @@ def _vars(suffixes: tuple[str, ...], receiving: bool) -> tuple[Var, ...]:
     return tuple(out)
 
 
-ORIFICE_OUTPUTS = _vars(("",), receiving=False)
-ORIFICE_INPUTS = _vars(("",), receiving=True)
 CHAMBER_ORIFICE_OUTPUTS = _vars(("A", "B"), receiving=False)
 CHAMBER_ORIFICE_INPUTS = _vars(("A", "B"), receiving=True)
 

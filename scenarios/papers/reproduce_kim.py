@@ -28,10 +28,13 @@ LOADED_STARTS = ("equilibrium", "zero")
 
 
 def loaded_equilibrium(load_torque: float) -> dict[str, float]:
-    """Standstill under ``load_torque`` [N.m]: ``motor.initial_pressure`` [Pa], ``servovalve.initial_spool`` [A].
+    """Standstill under ``load_torque`` [N.m]: ``motor.initial_pressure_a``, ``motor.initial_pressure_b`` [Pa],
+    ``servovalve.initial_spool`` [A].
 
     At omega = 0 the friction vanishes, so eq. (4) gives D_m P_L = T_L; eq. (6) with omega = 0 asks the
-    valve for the leakage flow alone, Q(x_v, P_L) = (C_0) P_L^n, solved for x_v with eq. (2).
+    valve for the leakage flow alone, Q(x_v, P_L) = (C_0) P_L^n, solved for x_v with eq. (2).  The chambers
+    start on the symmetric case ``p_A + p_B = P_s + P_T`` (``p_A, p_B = (P_s + P_T +- P_L)/2``), where
+    ``Q_A = -Q_B = Q_L`` of eq. (2): both chamber equations are then at rest too.
     """
     from scipy.optimize import brentq
 
@@ -42,7 +45,9 @@ def loaded_equilibrium(load_torque: float) -> dict[str, float]:
     p_l = load_torque / motor.dm
     leak = motor.leakage(0.0, p_l)[0]
     spool = brentq(lambda x: valve.flow(x, p_l)[0] - leak, -1.0, 1.0, xtol=1e-15) if leak else 0.0
-    return {"motor.initial_pressure": p_l, "servovalve.initial_spool": spool}
+    mean = 0.5 * (valve.ps + valve.pt)
+    return {"motor.initial_pressure_a": mean + 0.5 * p_l, "motor.initial_pressure_b": mean - 0.5 * p_l,
+            "servovalve.initial_spool": spool}
 
 
 @dataclass

@@ -191,3 +191,32 @@ def test_one_jacobi_group_within_its_bound(fmu_dir, name, over):
 def test_every_scenario_in_one_jacobi_group_within_its_bound(fmu_dir, name):
     errs = max_rel_errors(name, dict(order="jacobi"), fmu_dir, ref_overrides={})
     assert max(errs.values()) <= JACOBI_BOUNDS[name], errs
+
+
+#: velocity_step co-simulation (FMUs, Model #2 at 150 rad/s, 0.6 s) against Kim & Chang's one-state load-port ODE
+#: written out in the test helper (tests/physics/kim_load_flow.py) with the same sampled controller: max error /
+#: range of x_v, omega and P_L (measured 3.6e-8, 1.4e-7, 3.0e-7: the two-chamber cut adds nothing measurable)
+LOAD_PORT_BOUND = 2e-6
+
+
+def test_velocity_step_follows_the_papers_load_port_ode(fmu_dir):
+    from components.kim_controller import StateFeedback, default_parameters as controller_defaults
+    from tests.physics.kim_load_flow import LoadFlowModel
+
+    over = dict(stop_time=0.6, controller="feedback_linearization", reference=150)
+    result = simulate(resolve_scenario("velocity_step", over), fmu_dir)
+    assert result.ok, result.error
+    model, controller = LoadFlowModel(), StateFeedback(controller_defaults(mode=0))
+    ts, x, rows = controller.clock.ts, model.x0(), []
+    for k in range(int(round(0.6 / ts))):
+        u = controller.sample({"r": 150.0, "y": x[1], "T_L": 0.0})
+        seg = model.simulate(np.linspace(k * ts, (k + 1) * ts, 6), lambda t: u, lambda t: 0.0, x0=x)
+        rows.append(seg[:, :-1])
+        x = list(seg[:, -1])
+    ode = np.concatenate(rows + [np.array(x)[:, None]], axis=1)
+    t_ode = np.linspace(0.0, 0.6, ode.shape[1])
+    errs = {}
+    for col, i in (("servovalve.x_v", 0), ("motor.omega", 1), ("motor.p_L", 2)):
+        ref = np.interp(result.time, t_ode, ode[i])
+        errs[col] = float(np.max(np.abs(result[col] - ref)) / np.ptp(ode[i]))
+    assert max(errs.values()) <= LOAD_PORT_BOUND, errs

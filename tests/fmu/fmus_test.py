@@ -98,12 +98,14 @@ def test_cylinder_fmu_equals_physics(fmu_dir):
 def test_simulate_fmu_servovalve(fmu_dir):
     """FMPy's own simulate_fmu drives the servovalve; x_v is the first-order step response."""
     res = fmpy.simulate_fmu(str(fmu_dir / "Servovalve.fmu"), stop_time=0.5, step_size=1e-3, output_interval=0.1,
-                            start_values={"u": 2.0, "p_L": 1e6})
+                            start_values={"u": 2.0, "p_A": 4e6, "p_B": 3e6})
     p = sv_defaults()
     expected = p.current_gain * 2.0 * (1 - np.exp(-res["time"] / p.time_constant))
     assert np.allclose(res["x_v"], expected, rtol=1e-9, atol=1e-15)
     sv = Servovalve(p)
-    assert res["Q_L"][-1] == pytest.approx(sv.flow(res["x_v"][-1], 1e6)[0], rel=1e-12)
+    f = sv.flows(res["x_v"][-1], 4e6, 3e6)
+    assert (res["Q_A"][-1], res["Q_B"][-1]) == (pytest.approx(f.q_a, rel=1e-12), pytest.approx(f.q_b, rel=1e-12))
+    assert res["Q_L"][-1] == pytest.approx(0.5 * (f.q_a - f.q_b), rel=1e-12)
 
 
 @pytest.mark.parametrize("name, inputs", [(n, i) for n, i in INPUTS.items() if i])
@@ -227,7 +229,7 @@ def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path, fmi):
     shutil.copy(fmu_dir / "GearMotor.fmu", tmp_path / "whole.fmu")
     code = BLOCK_PROJECT.read_text() + (
         "import fmpy\n"
-        "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.1, step_size=1e-4, start_values={'Q_L': 1e-4})\n"
+        "r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.1, step_size=1e-4, start_values={'Q_A': 1e-4, 'Q_B': -1e-4})\n"
         "assert not any('components' in m or m in ('pythonfmu', 'pythonfmu3') for m in sys.modules), sorted(sys.modules)\n"
         "print(r['omega'][-1])\n"
     )
@@ -236,7 +238,7 @@ def test_fmu_runs_where_the_project_is_not_importable(fmu_dir, tmp_path, fmi):
                                      text=True, env=env, timeout=120)
     whole = run(tmp_path / "whole.fmu")
     assert whole.returncode == 0, whole.stderr
-    assert float(whole.stdout.strip().splitlines()[-1]) > 1.0          # the motor turns under Q_L = 1e-4 m3/s
+    assert float(whole.stdout.strip().splitlines()[-1]) > 1.0          # the motor turns under Q_A = -Q_B = 1e-4 m3/s
     broken = run(gutted)
     assert broken.returncode != 0 and "instantiate" in broken.stderr
 

@@ -213,16 +213,18 @@ def test_loaded_equilibrium_holds_the_motor(fmu_dir):
     from components.servovalve import Servovalve, default_parameters as valve_defaults
 
     eq = loaded_equilibrium(5.0)
-    assert eq["motor.initial_pressure"] == pytest.approx(5.0 / 1.958e-6)      # D_m P_L = T_L
-    motor = GearMotor(motor_defaults(initial_pressure=eq["motor.initial_pressure"]))
+    pa, pb = eq["motor.initial_pressure_a"], eq["motor.initial_pressure_b"]
+    assert pa - pb == pytest.approx(5.0 / 1.958e-6)      # D_m P_L = T_L
+    assert pa + pb == pytest.approx(7e6)                 # on the symmetric case p_A + p_B = P_s + P_T
+    motor = GearMotor(motor_defaults(initial_pressure_a=pa, initial_pressure_b=pb))
     valve = Servovalve(valve_defaults())
     x, xv = motor.initial_state(), eq["servovalve.initial_spool"]
     for _ in range(100):
-        q = valve.flow(xv, x[1])[0]
-        x = motor.step(x, 1e-3, FlowPort(q, 0.0, x[1]), RotationalLoadPort(5.0))
-    assert abs(x[0]) < 1e-3 and x[1] == pytest.approx(eq["motor.initial_pressure"], rel=1e-4)
+        qa, qb = valve.ports(xv, xv / valve.kvc, x[1], x[2])      # the command that holds the spool
+        x = motor.step(x, 1e-3, qa, qb, RotationalLoadPort(5.0))
+    assert abs(x[0]) < 1e-3 and x[1] - x[2] == pytest.approx(pa - pb, rel=1e-4)
     zero = GearMotor(motor_defaults())
     y = zero.initial_state()
     for _ in range(20):
-        y = zero.step(y, 1e-3, FlowPort(0.0, 0.0, y[1]), RotationalLoadPort(5.0))
+        y = zero.step(y, 1e-3, FlowPort(0.0, 0.0, y[1]), FlowPort(0.0, 0.0, y[2]), RotationalLoadPort(5.0))
     assert y[0] < -1.0
