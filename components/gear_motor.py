@@ -153,6 +153,43 @@ class GearMotor:
                     return q0 + qs * p + qt * tau
             return flow
 
+        if qa.orifice and qb.orifice:
+            # both ports in orifice form (a valve that publishes its edges): inlined, the RK4 stages' hot path
+            sa0, sar = qa.k_s - qa.dks_dt * qa.tau_lin, qa.dks_dt        # edge k(tau) = k0 + rate * tau
+            ta0, tar = qa.k_t - qa.dkt_dt * qa.tau_lin, qa.dkt_dt
+            sb0, sbr = qb.k_s - qb.dks_dt * qb.tau_lin, qb.dks_dt
+            tb0, tbr = qb.k_t - qb.dkt_dt * qb.tau_lin, qb.dkt_dt
+            psa, pta, ra2 = qa.p_s, qa.p_t, qa.p_tr * qa.p_tr
+            psb, ptb, rb2 = qb.p_s, qb.p_t, qb.p_tr * qb.p_tr
+
+            def f(w: float, pa: float, pb: float, tau: float) -> tuple[float, float, float]:
+                aw = abs(w)
+                p = pa - pb
+                friction = w * (b0 + b1 * aw + b2 * w * w) + (tc * tanh(w / ws) if tc else 0.0)
+                leak = (c0 + c1 * aw) * p * (p * p + pr2) ** e
+                dw = (dm * p - friction - t0 - bl * w) / jt
+                displaced = dm * w + leak
+                q_a = q_b = 0.0
+                k = sa0 + sar * tau
+                if k > 0.0:
+                    d = psa - pa
+                    q_a += k * d * (d * d + ra2) ** -0.25
+                k = ta0 + tar * tau
+                if k > 0.0:
+                    d = pa - pta
+                    q_a -= k * d * (d * d + ra2) ** -0.25
+                k = sb0 + sbr * tau
+                if k > 0.0:
+                    d = psb - pb
+                    q_b += k * d * (d * d + rb2) ** -0.25
+                k = tb0 + tbr * tau
+                if k > 0.0:
+                    d = pb - ptb
+                    q_b -= k * d * (d * d + rb2) ** -0.25
+                return dw, kc * (q_a - displaced), kc * (q_b + displaced)
+
+            return f
+
         flow_a, flow_b = supply(qa), supply(qb)
 
         def f(w: float, pa: float, pb: float, tau: float) -> tuple[float, float, float]:
@@ -202,8 +239,9 @@ class GearMotor:
         hydraulic_mode = math.sqrt(self.kp * self.dm * self.dm / j)
         return pressure_pole + speed_pole + hydraulic_mode
 
-    def step(self, x, h: float, qa: FlowPort, qb: FlowPort, load: RotationalLoadPort) -> list[float]:
-        """Advance by ``h``: RK4 sub-steps, no larger than ``max_internal_step`` and stable."""
+    def step(self, x, h: float, qa: FlowPort, qb: FlowPort, load: RotationalLoadPort, f=None) -> list[float]:
+        """Advance by ``h``: RK4 sub-steps, no larger than ``max_internal_step`` and stable (``f``: the
+        :meth:`derivative_function` of these ports, if the caller has it already)."""
         lam = self.stiffness_estimate(x, qa, qb, load)
         h_lim = min(self.h_max, RK4_STEP_LIMIT / lam) if lam > 0.0 else self.h_max
         try:
@@ -212,7 +250,8 @@ class GearMotor:
             raise SubstepLimitError(f"{exc} (stiffness {lam:.3g} 1/s at omega = {x[0]:.4g} rad/s, p_A = {x[1]:.4g} "
                                     f"Pa, p_B = {x[2]:.4g} Pa, valve slopes dQ_A/dp_A = {qa.dq_dp:.3g}, dQ_B/dp_B = "
                                     f"{qb.dq_dp:.3g} m3/(s.Pa))") from None
-        f = self.derivative_function(qa, qb, load)
+        if f is None:
+            f = self.derivative_function(qa, qb, load)
         w, pa, pb, th = x
         half = 0.5 * dt
         for i in range(n):

@@ -137,10 +137,21 @@ class Servovalve:
         """Supplies to ports A and B at spool ``x_v`` and command ``u``: linearised at ``(p_a, p_b)`` (rates from
         the spool rate of eq. 1) and in orifice form (edges ``+-k_e``, rates ``+-dk_e/dt``, transition ``p_tr/2``;
         exact at any port pressure)."""
-        f = self.flows(x_v, p_a, p_b)
         rate = self.spool_rate(x_v, u)
-        k, dk = self.edge_coefficient(x_v), SQRT2 * self.c * rate
-        common = dict(p_s=self.ps, p_t=self.pt, p_tr=self.p_tr_edge, orifice=1.0)
-        qa = FlowPort(f.q_a, f.dq_a_dp_a, p_a, f.dq_a_dx * rate, k_s=k, dks_dt=dk, k_t=-k, dkt_dt=-dk, **common)
-        qb = FlowPort(f.q_b, f.dq_b_dp_b, p_b, f.dq_b_dx * rate, k_s=-k, dks_dt=-dk, k_t=k, dkt_dt=dk, **common)
-        return qa, qb
+        ke = SQRT2 * self.c
+        k, dk, ptr = ke * x_v, ke * rate, self.p_tr_edge
+        # only the two open edges flow (the closed ones have [k]+ = 0): the slopes of :meth:`flows`, inlined
+        if x_v >= 0.0:
+            ga, dga = orifice_flow(1.0, self.ps - p_a, ptr)       # supply -> A
+            gb, dgb = orifice_flow(1.0, p_b - self.pt, ptr)       # B -> tank
+            qa, sa, qb, sb = k * ga, -k * dga, -k * gb, -k * dgb
+        else:
+            ga, dga = orifice_flow(1.0, p_a - self.pt, ptr)       # A -> tank
+            gb, dgb = orifice_flow(1.0, self.ps - p_b, ptr)       # supply -> B
+            qa, sa, qb, sb = k * ga, k * dga, -k * gb, k * dgb
+        ps, pt = self.ps, self.pt
+        port_a = FlowPort(qa, sa, p_a, ke * ga * rate, k_s=k, dks_dt=dk, p_s=ps, k_t=-k, dkt_dt=-dk, p_t=pt, p_tr=ptr,
+                          orifice=1.0)
+        port_b = FlowPort(qb, sb, p_b, -ke * gb * rate, k_s=-k, dks_dt=-dk, p_s=ps, k_t=k, dkt_dt=dk, p_t=pt, p_tr=ptr,
+                          orifice=1.0)
+        return port_a, port_b

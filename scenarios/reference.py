@@ -266,19 +266,19 @@ class KimReference(_Base):
         return [p.step_on, p.step_off]
 
     def _derivatives(self, t, x, u):
+        """``d(omega, p_A, p_B, theta)/dt``: the ports' orifice form at ``tau = 0`` is the valve's flow at the
+        current chamber pressures exactly."""
         x_v, w, pa, pb, th = x
-        f = self.valve.flows(x_v, pa, pb)
+        qa, qb = self.valve.ports(x_v, u, pa, pb)
         load = self.load.port(t, w)
-        return self.motor.rhs((w, pa, pb, th), 0.0, FlowPort(f.q_a, 0.0, pa), FlowPort(f.q_b, 0.0, pb),
-                              RotationalLoadPort(load.torque, 0.0, load.inertia, w)), f
+        return self.motor.rhs((w, pa, pb, th), 0.0, qa, qb, RotationalLoadPort(load.torque, 0.0, load.inertia, w))
 
     def rhs(self, t, x, u):
-        d, _ = self._derivatives(t, x, u)
-        return [self.valve.spool_rate(x[0], u), *d]
+        return [self.valve.spool_rate(x[0], u), *self._derivatives(t, x, u)]
 
     def values(self, t, x, u):
         x_v, w, pa, pb, th = x
-        d, f = self._derivatives(t, x, u)
+        d, f = self._derivatives(t, x, u), self.valve.flows(x_v, pa, pb)
         out = {"servovalve.x_v": x_v, "servovalve.u": u, "servovalve.Q_A": f.q_a, "servovalve.Q_B": f.q_b,
                "servovalve.Q_L": 0.5 * (f.q_a - f.q_b), "motor.omega": w, "motor.p_A": pa, "motor.p_B": pb,
                "motor.p_L": pa - pb, "motor.theta": th, "motor.torque": self.motor.dm * (pa - pb),

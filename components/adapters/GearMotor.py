@@ -42,25 +42,27 @@ class GearMotor(Fmi2Slave):
     def build(self, params):
         self.physics = Physics(params)
         self.x = self.physics.initial_state()
-        self._publish()
+        self._publish(self.physics.derivative_function(*self._ports()))
 
     def _ports(self, tau_q: float = 0.0):
         qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
         qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
         return qa, qb, RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
 
-    def _publish(self, h: float = 0.0, tau_q: float = 0.0):
+    def _publish(self, f, h: float = 0.0):
+        """Outputs of the state; ``dpA_dt``, ``dpB_dt`` from ``f`` (the step's derivative function) at its end."""
         self.omega, self.p_A, self.p_B, self.theta = self.x
         self.p_L = self.p_A - self.p_B
         self.torque = self.physics.dm * self.p_L
-        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q))
+        _, self.dpA_dt, self.dpB_dt = f(self.x[0], self.x[1], self.x[2], h)
 
     def advance(self, t, h):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
-        tau_q = evaluation_offset(self.t_Q, t, h)
-        self.x = self.physics.step(self.x, h, *self._ports(tau_q))
-        self._publish(h, tau_q)
+        ports = self._ports(evaluation_offset(self.t_Q, t, h))
+        f = self.physics.derivative_function(*ports)
+        self.x = self.physics.step(self.x, h, *ports, f=f)
+        self._publish(f, h)
 
     def internal_state(self):
         return list(self.x)

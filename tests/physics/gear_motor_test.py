@@ -38,12 +38,15 @@ def test_steady_speed_is_torque_and_flow_balance(motor, q, t_l):
     assert x[1] + x[2] == pytest.approx(p.initial_pressure_a + p.initial_pressure_b, rel=1e-12)
 
 
-PORTS = [(FlowPort(1e-4, -3e-11, 2e6, 1e-3), FlowPort(-1e-4, -2e-11, 1e6, -1e-3)),
-         (FlowPort(k_s=3e-8, dks_dt=1e-6, p_s=7e6, k_t=-3e-8, dkt_dt=-1e-6, p_t=0.0, p_tr=5e3, orifice=1.0),
-          FlowPort(k_s=-3e-8, dks_dt=-1e-6, p_s=7e6, k_t=3e-8, dkt_dt=1e-6, p_t=0.0, p_tr=5e3, orifice=1.0))]
+_LINEAR = (FlowPort(1e-4, -3e-11, 2e6, 1e-3, 2e-5), FlowPort(-1e-4, -2e-11, 1e6, -1e-3, 2e-5))
+_ORIFICE = (FlowPort(k_s=3e-8, dks_dt=1e-6, p_s=7e6, k_t=-3e-8, dkt_dt=-1e-6, p_t=0.0, p_tr=5e3, orifice=1.0,
+                     tau_lin=2e-5),
+            FlowPort(k_s=-3e-8, dks_dt=-1e-6, p_s=7e6, k_t=3e-8, dkt_dt=1e-6, p_t=0.0, p_tr=5e3, orifice=1.0,
+                     tau_lin=2e-5))
+PORTS = [_LINEAR, _ORIFICE, (_ORIFICE[0], _LINEAR[1]), (_LINEAR[0], _ORIFICE[1])]
 
 
-@pytest.mark.parametrize("qa, qb", PORTS, ids=["linear", "orifice"])
+@pytest.mark.parametrize("qa, qb", PORTS, ids=["linear", "orifice", "orifice_linear", "linear_orifice"])
 @pytest.mark.parametrize("w, pa, pb, tau", [(0.0, 3.5e6, 3.5e6, 0.0), (50.0, 4.5e6, 2.5e6, 1e-4),
                                             (-20.0, 3e6, 4e6, 3e-5), (150.0, 6.5e6, 0.5e6, 0.0)])
 def test_chamber_equations_and_their_difference_eq_3(motor, qa, qb, w, pa, pb, tau):

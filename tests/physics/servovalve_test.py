@@ -74,6 +74,13 @@ def test_port_flows_are_the_orifice_law_of_each_open_edge(valve, x_v, p_a, p_b):
     f = valve.flows(x_v, p_a, p_b)
     assert f.q_a == pytest.approx(qa, rel=1e-12, abs=1e-20)
     assert f.q_b == pytest.approx(qb, rel=1e-12, abs=1e-20)
+    # the ports at these pressures carry the same flows and slopes; their rates follow the spool rate
+    u = 1.0
+    for port, q, s, dx, p_lin in zip(valve.ports(x_v, u, p_a, p_b), (f.q_a, f.q_b), (f.dq_a_dp_a, f.dq_b_dp_b),
+                                     (f.dq_a_dx, f.dq_b_dx), (p_a, p_b)):
+        assert (port.q, port.dq_dp, port.p_lin) == (pytest.approx(q, rel=1e-15, abs=1e-30),
+                                                    pytest.approx(s, rel=1e-15, abs=1e-40), p_lin)
+        assert port.dq_dt == pytest.approx(dx * valve.spool_rate(x_v, u), rel=1e-15, abs=1e-40)
     # the orifice form a receiver integrates gives the same flows at any of its pressures
     port_a, port_b = valve.ports(x_v, 1.0, 3.5e6, 3.5e6)
     assert port_a.flow(p_a, 0.0) == pytest.approx(qa, rel=1e-12, abs=1e-20)
