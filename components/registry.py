@@ -300,17 +300,25 @@ PROPORTIONAL_VALVE = FmuSpec(
 
 SERVOVALVE = FmuSpec(
     "Servovalve", "valve",
-    "Servovalve: first-order spool behind a VCCS, 4-way critical-centre orifice flow (Kim & Chang 1992)",
+    "Servovalve: first-order spool behind a VCCS, symmetric 4-way critical-centre orifice flow to work ports A "
+    "and B (Kim & Chang 1992)",
     inputs=(
         Var("u", "V", "command voltage to the VCCS"),
-        Var("p_A", "Pa", "pressure of chamber A of the actuator"),
-        Var("p_B", "Pa", "pressure of chamber B of the actuator"),
         Var("du_dt", "V/s", "rate of change of u over the step (0: command held, as from a sampled controller)"),
+        Var("p_A", "Pa", "pressure at work port A (actuator chamber A)"),
+        Var("p_B", "Pa", "pressure at work port B (actuator chamber B)"),
     ),
     outputs=(
         Var("x_v", "A", "spool position as equivalent torque-motor current (x3 = x_v/K_v of the paper)"),
-        *_WORK_FLOWS_OUT,
-        Var("Q_L", "m3/s", "load flow (Q_A - Q_B)/2 (eq. 2 of the paper when p_A + p_B = P_s + P_T)"),
+        Var("Q_A", "m3/s", "net flow into port A at p_A_lin"),
+        Var("Q_B", "m3/s", "net flow into port B at p_B_lin"),
+        Var("dQA_dpA", "m3/(s.Pa)", "slope dQ_A/dp_A (interface Jacobian)"),
+        Var("dQB_dpB", "m3/(s.Pa)", "slope dQ_B/dp_B (interface Jacobian)"),
+        Var("p_A_lin", "Pa", "port-A pressure at which Q_A was evaluated"),
+        Var("p_B_lin", "Pa", "port-B pressure at which Q_B was evaluated"),
+        Var("dQA_dt", "m3/s2", "rate of change of Q_A from the spool motion"),
+        Var("dQB_dt", "m3/s2", "rate of change of Q_B from the spool motion"),
+        Var("Q_L", "m3/s", "load flow (Q_A - Q_B)/2 (eq. 2 when p_A + p_B = P_s + P_T)"),
         Var("t_Q", "s", "time at which Q_A and Q_B were evaluated (end of the valve's last step)"),
         *CHAMBER_ORIFICE_OUTPUTS,
     ),
@@ -354,7 +362,7 @@ CYLINDER = FmuSpec(
 )
 
 GEAR_MOTOR = FmuSpec(
-    "GearMotor", "actuator", "Gear motor with two compressible chambers, nonlinear leakage and friction "
+    "GearMotor", "actuator", "Gear motor with two compressible chambers, nonlinear internal leakage and friction "
                              "(Kim & Chang 1992)",
     inputs=(
         *_WORK_FLOWS_IN,
@@ -371,8 +379,8 @@ GEAR_MOTOR = FmuSpec(
         Var("p_L", "Pa", "load pressure p_A - p_B"),
         Var("theta", "rad", "shaft angle"),
         Var("torque", "N.m", "hydraulic torque D_m p_L"),
-        Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for the valve's spool)"),
-        Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for the valve's spool)"),
+        Var("dpA_dt", "Pa/s", "rate of change of p_A at the end of the step (for a valve's spool)"),
+        Var("dpB_dt", "Pa/s", "rate of change of p_B at the end of the step (for a valve's spool)"),
     ),
     ports=(*_work_ports(_C), Port("shaft", "rotational", _A, _SHAFT_MEMBERS, "motor shaft: speed out, load back"),
            _signal_out("omega"), _signal_out("theta"), _signal_out("p_A"), _signal_out("p_B"),

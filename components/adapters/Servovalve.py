@@ -1,28 +1,18 @@
 """FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
-from .base import HydroSlave as Fmi2Slave, Var
-from .ports import ORIFICE_OUTPUTS, publish_orifice
+from .base import HydroSlave as Fmi2Slave
+from ..registry import FMUS
+from .ports import publish_orifice
 from ..servovalve import SPECS, Servovalve as Physics
 
 
 class Servovalve(Fmi2Slave):
-    description = "Servovalve: first-order spool behind a VCCS, 4-way critical-centre orifice flow (Kim & Chang 1992)"
+    SPEC = FMUS["Servovalve"]
+    description = SPEC.description
     PARAMETERS = SPECS
     PHYSICS = Physics
-    DEFAULTS = ("kim1992", "servovalve")
-    INPUTS = (
-        Var("u", "V", "command voltage to the VCCS"),
-        Var("p_L", "Pa", "load pressure of the motor"),
-        Var("du_dt", "V/s", "rate of change of u over the step (0: command held, as from a sampled controller)"),
-    )
-    OUTPUTS = (
-        Var("x_v", "A", "spool position as equivalent torque-motor current (x3 = x_v/K_v of the paper)"),
-        Var("Q_L", "m3/s", "load flow at p_lin"),
-        Var("dQ_dp", "m3/(s.Pa)", "slope dQ_L/dP_L (interface Jacobian)"),
-        Var("p_lin", "Pa", "load pressure at which Q_L was evaluated"),
-        Var("dQ_dt", "m3/s2", "rate of change of Q_L from the spool motion"),
-        Var("t_Q", "s", "time at which Q_L was evaluated (end of the valve's last step)"),
-        *ORIFICE_OUTPUTS,
-    )
+    DEFAULTS = SPEC.defaults
+    INPUTS = SPEC.inputs
+    OUTPUTS = SPEC.outputs
 
     def build(self, params):
         self.physics = Physics(params)
@@ -31,10 +21,13 @@ class Servovalve(Fmi2Slave):
 
     def _publish(self, t_q):
         self.t_Q = t_q
-        port = self.physics.port(self.spool, self.u, self.p_L)
+        qa, qb = self.physics.ports(self.spool, self.u, self.p_A, self.p_B)
         self.x_v = self.spool
-        self.Q_L, self.dQ_dp, self.p_lin, self.dQ_dt = port.q, port.dq_dp, port.p_lin, port.dq_dt
-        publish_orifice(self, port)
+        self.Q_A, self.Q_B, self.dQA_dpA, self.dQB_dpB = qa.q, qb.q, qa.dq_dp, qb.dq_dp
+        self.p_A_lin, self.p_B_lin, self.dQA_dt, self.dQB_dt = qa.p_lin, qb.p_lin, qa.dq_dt, qb.dq_dt
+        self.Q_L = 0.5 * (qa.q - qb.q)
+        publish_orifice(self, qa, "A")
+        publish_orifice(self, qb, "B", shared=False)
 
     def advance(self, t, h):
         self.spool = self.physics.spool_step(self.spool, self.u, h, self.du_dt)
