@@ -1,20 +1,24 @@
 """Monolithic references: the same physics core integrated as one ODE with ``solve_ivp``.
 
-Every scenario names a reference model (``cho`` or ``kim``).  The model builds
-the physics objects of :mod:`components` from the scenario's component
-parameters (paper defaults plus overrides, exactly as the FMUs get them),
-couples them exactly (no cut, no hold: the valve flow is evaluated at the
-current chamber pressure), and integrates with Radau at tight tolerances.
-Digital controllers are sampled at their exact instants ``k*T_s`` with the
-output held in between; input signals are evaluated continuously.  The run is
-split at every sample instant and every load-profile switch.
+:func:`simulate_reference` builds the one-ODE model of any circuit (:class:`scenarios.one_ode.OneODE`): the
+continuous forms of its FMUs (:mod:`components.continuous`, the physics objects of :mod:`components` with
+the scenario's component parameters: paper defaults plus overrides, exactly as the FMUs get them) coupled by
+the system's connections (no cut, no hold: a valve's flow is evaluated at the current chamber pressure), and
+integrated with Radau at tight tolerances.  Digital controllers are sampled at their exact instants
+``t_0 + k*T_s`` with the output held in between; input signals are evaluated continuously.  The run is split
+at every sample instant and every event (load-profile switches, signal steps and ramp ends).
 
-:func:`simulate_fixed_step` integrates the same right-hand side with classical
-RK4 at a fixed step (the cheapest honest baseline for ``bench``).
+:func:`simulate_fixed_step` integrates the same right-hand side with classical RK4 at a fixed step (the
+cheapest honest baseline for ``bench``).
+
+:class:`ChoReference` and :class:`KimReference` are the papers' hand-coupled forms of the same equations
+(valve + cylinder + load, servovalve + motor + load, written out for those two circuits): kept as the
+independent check of the generic model (``tests/engine/one_ode_test.py``) and for the numerical
+linearisation of the Cho system (``tests/papers/reproduce_cho_test.py``); they are no longer what
+:func:`simulate_reference` runs.
 """
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass
 
@@ -24,26 +28,15 @@ from scipy.integrate import solve_ivp
 from components.controllers import PID
 from components.cylinder import DoubleActingCylinder
 from components.gear_motor import GearMotor
-from components.integrators import rk4_step
 from components.interfaces import FlowPort, RotationalLoadPort
 from components.loads import RotationalLoad, TranslationalLoad
-from components.parameters import ParameterSet
 from components.pressure_valve import ProportionalPressureValve
 from components.servovalve import Servovalve
 
 from .catalogue import ResolvedScenario
 from .model import ScenarioError
 from .signals import make_signal
-
-
-def component_parameters(resolved: ResolvedScenario, instance: str) -> ParameterSet:
-    """Paper defaults of an instance's FMU with the scenario's overrides applied."""
-    comp = resolved.system.component(instance)
-    module = importlib.import_module(f"components.adapters.{comp.fmu}")
-    cls = getattr(module, comp.fmu)
-    values = cls.default_values()
-    values.update(comp.parameters)
-    return ParameterSet(cls.PARAMETERS, values, owner=instance)
+from .one_ode import OneODE, component_parameters  # noqa: F401  (component_parameters: public here)
 
 
 @dataclass
@@ -281,14 +274,21 @@ class KimReference(_Base):
         return out
 
 
+#: the papers' hand-coupled references, by the experiment files' ``reference`` key
 REFERENCES = {"cho": ChoReference, "kim": KimReference}
 
 
-def reference_model(resolved: ResolvedScenario) -> _Base:
+def hand_coupled_model(resolved: ResolvedScenario) -> _Base:
+    """The paper's hand-coupled reference of a scenario (``reference = "cho"`` or ``"kim"``)."""
     name = resolved.scenario.reference
     if name not in REFERENCES:
-        raise ScenarioError(f"scenario {resolved.scenario.name} has no monolithic reference (reference={name!r})")
+        raise ScenarioError(f"scenario {resolved.scenario.name} has no hand-coupled reference (reference={name!r})")
     return REFERENCES[name](resolved)
+
+
+def reference_model(resolved: ResolvedScenario) -> OneODE:
+    """The one-ODE model of a resolved scenario (any circuit of the project's FMUs)."""
+    return OneODE(resolved)
 
 
 def simulate_reference(resolved: ResolvedScenario, rtol: float = 1e-9,
@@ -302,17 +302,4 @@ def simulate_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:
 
     Returns the final state; records nothing (the baseline is timed, not compared).
     """
-    model = reference_model(resolved)
-    pts = model.breakpoints()
-    samples = set(model.breakpoints_samples())
-    x = [float(v) for v in model.x0()]
-    for a, b in zip(pts[:-1], pts[1:]):
-        if a in samples:
-            model.sample_controller(a, x)
-        n = max(1, int(math.ceil((b - a) / h - 1e-9)))
-        dt = (b - a) / n
-        for i in range(n):
-            t = a + i * dt
-            u = model.command(t)
-            x = rk4_step(lambda y, tt: model.rhs(tt, y, u), x, t, dt)
-    return np.asarray(x)
+    return reference_model(resolved).simulate_fixed_step(h)
