@@ -19,7 +19,8 @@ A form declares (class attributes, with the FMU's variable names):
 * ``STATES``, ``ATOL`` -- state names and the absolute tolerances of the reference integration;
 * ``DERIVATIVE_INPUTS`` -- the inputs ``derivatives(t, x, u)`` reads, ``u`` a tuple in that order;
 * :meth:`groups` -- the outputs in groups ``(outputs, inputs, fn)``, ``fn(t, x, u)`` with ``u`` the values of
-  the group's ``inputs`` (its direct feedthrough; a group with no inputs depends on the state alone);
+  the group's ``inputs`` (its direct feedthrough; a group with no inputs depends on the state alone), or
+  ``(outputs, (), None, states)`` for outputs that are states;
 * :meth:`events` -- instants at which its equations switch (a load profile);
 * sampled controllers: ``SAMPLE_INPUTS``, ``sample_time``, :meth:`sample` (take a sample at ``t``) and the
   held outputs as a group without inputs.
@@ -46,11 +47,17 @@ from .sources import KINDS, from_parameters, rate_from_parameters
 
 
 class Group(NamedTuple):
-    """Outputs computed together from the state and (direct feedthrough) the listed inputs."""
+    """Outputs computed together from the state and (direct feedthrough) the listed inputs, by
+    ``fn(t, x, u)``; or, ``fn`` None, outputs that are states: ``x[states[k]]`` (read with no call)."""
 
     outputs: tuple[str, ...]
     inputs: tuple[str, ...]
-    fn: Callable
+    fn: Callable | None
+    states: tuple[int, ...] = ()
+
+    def values(self, t: float, x, u) -> tuple:
+        """The group's outputs at ``(t, x)`` with input values ``u``."""
+        return tuple(self.fn(t, x, u)) if self.fn is not None else tuple(x[i] for i in self.states)
 
 
 class ContinuousForm:
@@ -115,9 +122,6 @@ class ProportionalValveForm(ContinuousForm):
         k, under = ph.k_orifice, ph.u
         shared = (ph.ps, ph.pt, ph.p_tr, 1.0)
 
-        def spool(t, x, u):
-            return x[0], x[1]
-
         def flows(t, x, u):
             x_s, v_s = x[0], x[1]
             p_a, p_b = u
@@ -130,7 +134,7 @@ class ProportionalValveForm(ContinuousForm):
             plus, minus, rate = k * (under + x_s), k * (under - x_s), k * v_s
             return (plus, rate, minus, -rate, minus, -rate, plus, rate) + shared
 
-        return [Group(("x_s", "v_s"), (), spool),
+        return [Group(("x_s", "v_s"), (), None, (0, 1)),
                 Group(("Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L", "t_Q"),
                       ("p_A", "p_B"), flows),
                 Group(("kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB", "dkSB_dt", "kTB", "dkTB_dt", "pS", "pT", "p_tr",
@@ -170,16 +174,22 @@ class CylinderForm(ContinuousForm):
     def groups(self):
         ph = self.physics
 
-        def state(t, x, u):
+        def pressures(t, x, u):
             pa, pb = ph.pressures(x)
-            cav_a, cav_b = ph.cavity_volumes(x)
-            return pa, pb, pa - pb, x[2], x[3], ph.actuator_force(x), cav_a, cav_b
+            return pa, pb, pa - pb
+
+        def force(t, x, u):
+            return (ph.actuator_force(x),)
+
+        def cavities(t, x, u):
+            return ph.cavity_volumes(x)
 
         def rates(t, x, u):
             return ph.pressure_rates(x, 0.0, *self._ports(x, u))
 
-        return [Group(("p_A", "p_B", "p_L", "y", "v", "F", "V_cav_A", "V_cav_B"), (), state),
-                Group(("dpA_dt", "dpB_dt"), self.DERIVATIVE_INPUTS, rates)]
+        return [Group(("p_A", "p_B", "p_L"), (), pressures), Group(("y", "v"), (), None, (2, 3)),
+                Group(("F",), (), force),
+                Group(("V_cav_A", "V_cav_B"), (), cavities), Group(("dpA_dt", "dpB_dt"), self.DERIVATIVE_INPUTS, rates)]
 
     def derivatives(self, t, x, u):
         f, _ = self.physics.rhs(x, 0.0, *self._ports(x, u))
@@ -226,15 +236,22 @@ class ServovalveForm(ContinuousForm):
 
     def groups(self):
         ph = self.physics
+        c, dp0, p_tr = ph.c, ph.dp0, ph.p_tr
 
-        def port(t, x, u):
-            cmd, p_l = u
-            q = ph.port(x[0], cmd, p_l)
-            return (x[0], q.q, q.dq_dp, q.p_lin, q.dq_dt, t, q.k_s, q.dks_dt, q.k_t, q.dkt_dt, q.p_s, q.p_t,
-                    q.p_tr, q.orifice)
+        def flow(t, x, u):
+            q, dq_dp, _ = ph.flow(x[0], u[0])
+            return q, dq_dp, u[0], t
 
-        return [Group(("x_v", "Q_L", "dQ_dp", "p_lin", "dQ_dt", "t_Q", "kS", "dkS_dt", "kT", "dkT_dt", "pS", "pT",
-                       "p_tr", "orifice"), ("u", "p_L"), port)]
+        def edges(t, x, u):              # the orifice form of Servovalve.port
+            return c * x[0], -c * x[0], dp0, -dp0, p_tr, 1.0
+
+        def rates(t, x, u):              # Servovalve.port: the rates of the spool motion
+            rate = ph.spool_rate(x[0], u[0])
+            return ph.flow(x[0], u[1])[2] * rate, c * rate, -c * rate
+
+        return [Group(("x_v",), (), None, (0,)), Group(("Q_L", "dQ_dp", "p_lin", "t_Q"), ("p_L",), flow),
+                Group(("kS", "kT", "pS", "pT", "p_tr", "orifice"), (), edges),
+                Group(("dQ_dt", "dkS_dt", "dkT_dt"), ("u", "p_L"), rates)]
 
     def derivatives(self, t, x, u):
         return (self.physics.spool_rate(x[0], u[0]),)
@@ -261,10 +278,8 @@ class GearMotorForm(ContinuousForm):
     def groups(self):
         dm = self.physics.dm
 
-        def state(t, x, u):
-            return x[0], x[1], x[2], dm * x[1]
-
-        return [Group(("omega", "p_L", "theta", "torque"), (), state)]
+        return [Group(("omega", "p_L", "theta"), (), None, (0, 1, 2)),
+                Group(("torque",), (), lambda t, x, u: (dm * x[1],))]
 
     def derivatives(self, t, x, u):
         q, dq_dp, p_lin, k_s, k_t, p_s, p_t, p_tr, orifice, t_l, b_l, j_l, w_lin = u
@@ -284,10 +299,11 @@ class RotationalLoadForm(ContinuousForm):
     def groups(self):
         ph = self.physics
 
-        def port(t, x, u):
+        b, j = ph.b, ph.j
+
+        def port(t, x, u):                # RotationalLoad.port, field by field
             omega, t_ext = u
-            p = ph.port(t, omega, t_ext)
-            return p.torque, p.damping, p.inertia, p.omega_lin
+            return ph.torque(t, omega, t_ext), b, j, omega
 
         return [Group(("T_L", "b_load", "J_load", "omega_lin"), ("omega", "T_ext"), port)]
 

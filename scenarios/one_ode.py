@@ -61,8 +61,9 @@ def _split(ref: str) -> tuple[str, str]:
 
 def _generate(name: str, signals, nodes, derivs=None):
     """A function ``name(t, x, v)`` as straight-line code: the signals into their slots, then each output
-    group called with its inputs gathered from ``v`` and its needed outputs stored back, then (``derivs``)
-    the derivatives concatenated.  ``nodes``: ``(fn, in_slots, s, e, [(position, slot)])``; ``derivs``:
+    group called with its inputs gathered from ``v`` and its needed outputs stored back (outputs that are
+    states copied from ``x``), then (``derivs``) the derivatives concatenated.  ``nodes``:
+    ``(fn, in_slots, s, e, [(position, slot)], states)``; ``derivs``:
     ``(fn, in_slots, s, e)``.  Generated once per model, so the right-hand side is a plain sequence of
     calls: no loop over the wiring, no dict."""
     env: dict = {}
@@ -74,7 +75,10 @@ def _generate(name: str, signals, nodes, derivs=None):
     for i, (j, fn) in enumerate(signals):
         env[f"sig{i}"] = fn
         lines.append(f"    v[{j}] = sig{i}(t)")
-    for i, (fn, in_slots, s, e, pairs) in enumerate(nodes):
+    for i, (fn, in_slots, s, e, pairs, states) in enumerate(nodes):
+        if fn is None:                      # outputs that are states
+            lines += [f"    v[{j}] = x[{s + states[k]}]" for k, j in pairs]
+            continue
         env[f"grp{i}"] = fn
         lines.append(f"    o = grp{i}(t, x[{s}:{e}], {args(in_slots)})")
         lines += [f"    v[{j}] = o[{k}]" for k, j in pairs]
@@ -85,8 +89,11 @@ def _generate(name: str, signals, nodes, derivs=None):
         lines.append("    return [" + "".join(f"*d{i}, " for i in range(len(derivs))) + "]")
     else:
         lines.append("    return v")
-    exec(compile("\n".join(lines), f"<one_ode {name}>", "exec"), env)
-    return env[name]
+    source = "\n".join(lines)
+    exec(compile(source, f"<one_ode {name}>", "exec"), env)
+    fn = env[name]
+    fn.source = source
+    return fn
 
 
 class OneODE:
@@ -248,7 +255,7 @@ class OneODE:
         for gi in reversed(chosen):
             inst, g, in_slots, out_slots = groups[gi]
             s, e = self.state_slices[inst]
-            nodes.append((g.fn, in_slots, s, e, [(k, j) for k, j in enumerate(out_slots) if j in need]))
+            nodes.append((g.fn, in_slots, s, e, [(k, j) for k, j in enumerate(out_slots) if j in need], g.states))
         return [(j, fn) for j, fn in self.signals if j in need], nodes
 
     def _order(self, groups, producer) -> list[int]:

@@ -137,17 +137,43 @@ def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=N
     return _add_derived(resolved, result)
 
 
+def simulate_one_ode(resolved: ResolvedScenario, rtol: float = 1e-9) -> CosimResult:
+    """The scenario's circuit as one ODE (:mod:`scenarios.one_ode`: the FMUs' continuous forms coupled by the
+    connections, Radau at ``rtol``) instead of the co-simulation: the same columns, units and derived signals,
+    the limit of the co-simulation as the step goes to zero.  No FMU is loaded; ``coupling``, ``order`` and
+    the communication steps do not apply (``output_interval`` or ``step_size`` still sets the rows).
+    ``steps`` is 0; the meta says ``model: one_ode`` and the number of right-hand-side evaluations."""
+    from .one_ode import OneODE
+
+    t0 = time.perf_counter()
+    model = OneODE(resolved)
+    error, nfev = None, 0
+    try:
+        res = model.simulate(rtol=rtol)
+        signals, nfev = res.signals, res.nfev
+    except (RuntimeError, ArithmeticError, ValueError) as exc:
+        error = f"one-ODE integration failed: {exc}"
+        signals = np.zeros(0, dtype=[("time", "f8")] + [(r, "f8") for r in model.record])
+    result = CosimResult(signals, dict(model.units), error=error, wall_time=time.perf_counter() - t0,
+                         meta=dict(model="one_ode", rhs_evaluations=nfev, rtol=rtol))
+    result.meta.update(scenario=resolved.scenario.name, settings=resolved.values)
+    return _add_derived(resolved, result)
+
+
 def run(name: str, fmu_dir: Path | str | None = None, progress: bool = False, outputs: list[str] | None = None,
-        **overrides: Any) -> CosimResult:
+        one_ode: bool = False, **overrides: Any) -> CosimResult:
     """Run scenario ``name`` with overrides (named parameters, ``stop_time``, ``step_size`` ...).
 
     Dotted keys (``controller.kp``) can be passed as ``**{"controller.kp": 1e-3}``.  ``outputs`` adds
     variables to record (``["cylinder.p_A", "valve.v_s"]``, or ``["all"]``: every output and driven input).
+    ``one_ode``: integrate the circuit as one ODE instead (:func:`simulate_one_ode`; no FMU is loaded).
     Returns a :class:`~scenarios.master.CosimResult`; check ``result.error``.
     """
     if outputs:
         overrides = dict(overrides, outputs=list(outputs))
     resolved = resolve_scenario(name, overrides)
+    if one_ode:
+        return simulate_one_ode(resolved)
     bar = Progress(name) if progress else None
     return simulate(resolved, fmu_dir, bar)
 
@@ -236,15 +262,20 @@ def _save_figure(result: CosimResult, headline: list[str], path: Path, title: st
 
 
 def run_to_files(name: str, out: Path, overrides: dict[str, Any], fmu_dir: Path | None = None,
-                 show_progress: bool = True, stop=None) -> CosimResult:
+                 show_progress: bool = True, stop=None, one_ode: bool = False) -> CosimResult:
     """``run`` + CSV + meta + PNG into ``out``; a failed or interrupted run still writes what it computed
     (meta ``status``: ok, failed, interrupted) and an interrupted one then raises
     :class:`~scenarios.master.RunInterrupted`.
 
     The three files are written to temporaries and put in place together: a write error (a full disk)
     raises :class:`scenarios.files.WriteError` naming the file and leaves an earlier run's three files as
-    they were, never a new CSV beside an old meta and plot."""
+    they were, never a new CSV beside an old meta and plot.  ``one_ode``: the circuit as one ODE
+    (:func:`simulate_one_ode`), the same three files."""
     resolved = resolve_scenario(name, overrides)
+    if one_ode:
+        result = simulate_one_ode(resolved)
+        _write_set(result, resolved, Path(out), name)
+        return result
     bar = Progress(name) if show_progress else None
     try:
         result = simulate(resolved, fmu_dir, bar, stop)
@@ -272,5 +303,5 @@ def _write_set(result: CosimResult, resolved: ResolvedScenario, out: Path, name:
     files.commit(pairs)
 
 
-__all__ = ["run", "simulate", "write_csv", "csv_text", "csv_meta", "plot", "run_to_files", "Progress",
+__all__ = ["run", "simulate", "simulate_one_ode", "write_csv", "csv_text", "csv_meta", "plot", "run_to_files", "Progress",
            "ScenarioError", "RunInterrupted"]

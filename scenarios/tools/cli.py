@@ -73,7 +73,7 @@ def cmd_run(args) -> int:
     with files.StopFlag() as stop:
         try:
             result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet,
-                                  stop=stop)
+                                  stop=stop, one_ode=args.one_ode)
         except RunInterrupted as exc:
             raise _interrupted(stop, exc, out / (args.name + ".csv")) from None
         except files.WriteError as exc:
@@ -82,8 +82,10 @@ def cmd_run(args) -> int:
         print(f"error: {result.error} (rows up to the failure in {out / (args.name + '.csv')})", file=sys.stderr)
         return 1
     if not args.quiet:
+        how = (f"one ODE, {result.meta['rhs_evaluations']} right-hand-side evaluations" if args.one_ode
+               else f"{result.steps} steps")
         print(f"wrote {out / (args.name + '.csv')} and {out / (args.name + '.png')} "
-              f"({result.steps} steps, {result.wall_time:.2f} s wall)")
+              f"({how}, {result.wall_time:.2f} s wall)")
     return 0
 
 
@@ -312,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also record this variable (repeatable; 'all': every output and driven input)")
     pr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="named parameter, stop_time, step_size, coupling, instance.step or instance.parameter")
+    pr.add_argument("--one-ode", action="store_true",
+                    help="integrate the circuit as one ODE (the FMUs' continuous forms, Radau) instead of "
+                         "co-simulating it: the same CSV columns, no FMU loaded")
     _io(pr)
     pr.set_defaults(func=cmd_run)
     pa = sub.add_parser("run-all", help="run every scenario with its defaults",

@@ -189,3 +189,43 @@ def test_the_installed_command_is_the_cli():
     assert out.returncode == 0 and "velocity_step" in out.stdout
     bad = subprocess.run([exe, "run"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "(see: hydroservo run --help)" in bad.stderr
+
+
+@pytest.mark.parametrize("name, sets", [("velocity_step", ["stop_time=0.05"]),
+                                        ("force_p_control", ["stop_time=0.02", "Kp=2.7e-3"])])
+def test_run_one_ode_writes_the_cosimulation_columns(fmu_dir, tmp_path, name, sets):
+    """``run NAME --one-ode``: the circuit as one ODE, the same CSV columns (``--output all``: every output and
+    driven input) as the co-simulation, the same values to the co-simulation's accuracy."""
+    import json
+
+    import numpy as np
+
+    tables = {}
+    for mode in ("cosim", "one_ode"):
+        out_dir = tmp_path / mode
+        args = ["run", name, "--out", str(out_dir), "--fmus", str(fmu_dir), "--output", "all"]
+        for s in sets:
+            args += ["--set", s]
+        out = cli(*args, *(["--one-ode"] if mode == "one_ode" else []))
+        assert out.returncode == 0, out.stderr
+        assert ("one ODE" in out.stdout) == (mode == "one_ode")
+        lines = (out_dir / f"{name}.csv").read_text().splitlines()
+        tables[mode] = (lines[0].split(","), np.array([[float(v) for v in r.split(",")] for r in lines[1:]]))
+        meta = json.loads((out_dir / f"{name}.meta.json").read_text())
+        assert meta["status"] == "ok" and (meta.get("model") == "one_ode") == (mode == "one_ode")
+        assert (out_dir / f"{name}.png").stat().st_size > 1000
+    (head_c, co), (head_o, one) = tables["cosim"], tables["one_ode"]
+    assert head_o == head_c and len(head_c) > 20
+    assert co.shape == one.shape
+    from scenarios.catalogue import resolve_scenario
+
+    for col in resolve_scenario(name).experiment.headline:
+        j = head_c.index(col)
+        rng = np.ptp(one[:, j])
+        assert np.max(np.abs(co[:, j] - one[:, j])) <= 1e-2 * rng, col
+
+
+def test_run_one_ode_errors_are_one_line():
+    out = cli("run", "force_step", "--one-ode", "--set", "cylinder.mass=1")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "mass" in out.stderr and len(out.stderr.strip().splitlines()) == 1

@@ -39,7 +39,7 @@ def _outputs(form, inputs, t=0.0):
     out = {}
     for g in form.groups():
         u = tuple(inputs[n] for n in g.inputs)
-        out.update(zip(g.outputs, g.fn(t, x, u)))
+        out.update(zip(g.outputs, g.values(t, x, u)))
     return out
 
 
@@ -77,7 +77,7 @@ def test_cylinder_reads_a_valve_port_at_its_own_pressure_as_its_fmu_does():
     port = {}
     for g in valve.groups():
         u = tuple({"p_A": 3.2e6, "p_B": 3.4e6}[n] for n in g.inputs)
-        port.update(zip(g.outputs, g.fn(0.0, x_valve, u)))
+        port.update(zip(g.outputs, g.values(0.0, x_valve, u)))
     given = {k: port[k] for k in ("Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "kSA", "kTA", "kSB", "kTB",
                                   "pS", "pT", "p_tr", "orifice")}
     params = {"initial_pressure_a": 3.2e6, "initial_pressure_b": 3.4e6}
