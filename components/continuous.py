@@ -20,7 +20,8 @@ A form declares (class attributes, with the FMU's variable names):
 * ``DERIVATIVE_INPUTS`` -- the inputs ``derivatives(t, x, u)`` reads, ``u`` a tuple in that order;
 * :meth:`groups` -- the outputs in groups ``(outputs, inputs, fn)``, ``fn(t, x, u)`` with ``u`` the values of
   the group's ``inputs`` (its direct feedthrough; a group with no inputs depends on the state alone), or
-  ``(outputs, (), None, states)`` for outputs that are states;
+  ``(outputs, (), None, states)`` for outputs that are states; ``kind="constant"`` for outputs that depend
+  on nothing (computed once), ``kind="held"`` for a sampled controller's outputs (after each sample);
 * :meth:`events` -- instants at which its equations switch (a load profile);
 * sampled controllers: ``SAMPLE_INPUTS``, ``sample_time``, :meth:`sample` (take a sample at ``t``) and the
   held outputs as a group without inputs.
@@ -48,12 +49,15 @@ from .sources import KINDS, from_parameters, rate_from_parameters
 
 class Group(NamedTuple):
     """Outputs computed together from the state and (direct feedthrough) the listed inputs, by
-    ``fn(t, x, u)``; or, ``fn`` None, outputs that are states: ``x[states[k]]`` (read with no call)."""
+    ``fn(t, x, u)``; or, ``fn`` None, outputs that are states: ``x[states[k]]`` (read with no call).
+    ``kind``: ``"constant"`` -- depends on nothing, computed once; ``"held"`` -- a sampled controller's
+    outputs, recomputed after each sample only."""
 
     outputs: tuple[str, ...]
     inputs: tuple[str, ...]
     fn: Callable | None
     states: tuple[int, ...] = ()
+    kind: str = ""
 
     def values(self, t: float, x, u) -> tuple:
         """The group's outputs at ``(t, x)`` with input values ``u``."""
@@ -132,13 +136,13 @@ class ProportionalValveForm(ContinuousForm):
         def edges(t, x, u):          # the orifice form of ProportionalPressureValve.ports
             x_s, v_s = x[0], x[1]
             plus, minus, rate = k * (under + x_s), k * (under - x_s), k * v_s
-            return (plus, rate, minus, -rate, minus, -rate, plus, rate) + shared
+            return plus, rate, minus, -rate, minus, -rate, plus, rate
 
         return [Group(("x_s", "v_s"), (), None, (0, 1)),
                 Group(("Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L", "t_Q"),
                       ("p_A", "p_B"), flows),
-                Group(("kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB", "dkSB_dt", "kTB", "dkTB_dt", "pS", "pT", "p_tr",
-                       "orifice"), (), edges)]
+                Group(("kSA", "dkSA_dt", "kTA", "dkTA_dt", "kSB", "dkSB_dt", "kTB", "dkTB_dt"), (), edges),
+                Group(("pS", "pT", "p_tr", "orifice"), (), lambda t, x, u: shared, kind="constant")]
 
     def derivatives(self, t, x, u):
         v_i, p_a, p_b = u
@@ -211,10 +215,10 @@ class TranslationalLoadForm(ContinuousForm):
 
         def port(t, x, u):
             y, v, f_ext, rate = u
-            return ph.force(y, v, f_ext), k, b, m, y, v, rate, t
+            return ph.force(y, v, f_ext), y, v, rate, t
 
-        return [Group(("F_load", "k_load", "b_load", "m_load", "y_lin", "v_lin", "dF_dt", "t_F"),
-                      ("y", "v", "F_ext", "dFext_dt"), port)]
+        return [Group(("F_load", "y_lin", "v_lin", "dF_dt", "t_F"), ("y", "v", "F_ext", "dFext_dt"), port),
+                Group(("k_load", "b_load", "m_load"), (), lambda t, x, u: (k, b, m), kind="constant")]
 
 
 # --- Kim & Chang (1992) ------------------------------------------------------------------------------
@@ -243,14 +247,15 @@ class ServovalveForm(ContinuousForm):
             return q, dq_dp, u[0], t
 
         def edges(t, x, u):              # the orifice form of Servovalve.port
-            return c * x[0], -c * x[0], dp0, -dp0, p_tr, 1.0
+            return c * x[0], -c * x[0]
 
         def rates(t, x, u):              # Servovalve.port: the rates of the spool motion
             rate = ph.spool_rate(x[0], u[0])
             return ph.flow(x[0], u[1])[2] * rate, c * rate, -c * rate
 
         return [Group(("x_v",), (), None, (0,)), Group(("Q_L", "dQ_dp", "p_lin", "t_Q"), ("p_L",), flow),
-                Group(("kS", "kT", "pS", "pT", "p_tr", "orifice"), (), edges),
+                Group(("kS", "kT"), (), edges),
+                Group(("pS", "pT", "p_tr", "orifice"), (), lambda t, x, u: (dp0, -dp0, p_tr, 1.0), kind="constant"),
                 Group(("dQ_dt", "dkS_dt", "dkT_dt"), ("u", "p_L"), rates)]
 
     def derivatives(self, t, x, u):
@@ -303,9 +308,10 @@ class RotationalLoadForm(ContinuousForm):
 
         def port(t, x, u):                # RotationalLoad.port, field by field
             omega, t_ext = u
-            return ph.torque(t, omega, t_ext), b, j, omega
+            return ph.torque(t, omega, t_ext), omega
 
-        return [Group(("T_L", "b_load", "J_load", "omega_lin"), ("omega", "T_ext"), port)]
+        return [Group(("T_L", "omega_lin"), ("omega", "T_ext"), port),
+                Group(("b_load", "J_load"), (), lambda t, x, u: (b, j), kind="constant")]
 
     def events(self):
         return [self.params.step_on, self.params.step_off]
@@ -335,7 +341,7 @@ class PIDControllerForm(_SampledForm):
 
     def groups(self):
         ph = self.physics
-        return [Group(("u", "e"), (), lambda t, x, u: (ph.u, ph.state[2]))]
+        return [Group(("u", "e"), (), lambda t, x, u: (ph.u, ph.state[2]), kind="held")]
 
 
 class StateFeedbackControllerForm(_SampledForm):
@@ -352,7 +358,7 @@ class StateFeedbackControllerForm(_SampledForm):
             st = ph.state
             return ph.u, st[4], st[0], st[1], st[2]
 
-        return [Group(("u", "v", "z1_hat", "z2_hat", "z3_hat"), (), held)]
+        return [Group(("u", "v", "z1_hat", "z2_hat", "z3_hat"), (), held, kind="held")]
 
 
 class SignalSourceForm(ContinuousForm):

@@ -203,8 +203,18 @@ class OneODE:
                 self.derivs.append((form.derivatives, idx, s, e_))
                 need.update(idx)
         self._groups, self._order_list = groups, order
+        for kind in ("constant", "held"):
+            chosen = [gi for gi in order if groups[gi][1].kind == kind]
+            for gi in chosen:
+                if groups[gi][2]:
+                    raise ScenarioError(f"{groups[gi][0]}: a {kind} output group cannot have inputs")
+            nodes = [(groups[gi][1].fn, [], *self.state_slices[groups[gi][0]], list(enumerate(groups[gi][3])),
+                      groups[gi][1].states) for gi in chosen]
+            setattr(self, f"_{kind}", _generate(kind, [], nodes))
+        self._constant(e.start_time, list(self._x0), self.vals)
+        self._held(e.start_time, list(self._x0), self.vals)
         self._rhs = _generate("rhs", *self._plan(need), self.derivs)
-        self._every = _generate("every", *self._plan(set(range(len(self.vals)))))
+        self._every = _generate("every", *self._plan(set(range(len(self.vals))), everything=True))
 
         # sampled controllers and events
         self.controllers = []
@@ -241,13 +251,16 @@ class OneODE:
             c.append(_generate("sample", *self._plan(set(c[3]))))
 
     # --- set-up helpers -------------------------------------------------------------------------
-    def _plan(self, need: set[int]):
+    def _plan(self, need: set[int], everything: bool = False):
         """The signals and output groups, in evaluation order, that produce the slots ``need`` (each group
-        storing only the outputs needed): the arguments of :func:`_generate`."""
+        storing only the outputs needed): the arguments of :func:`_generate`.  Constant and held groups are
+        left out (their slots are set when the model is built and after each sample) unless ``everything``."""
         need = set(need)
         groups, chosen = self._groups, []
         for gi in reversed(self._order_list):
-            _, _, in_slots, out_slots = groups[gi]
+            _, g, in_slots, out_slots = groups[gi]
+            if g.kind and not everything:         # constants and held outputs: already in their slots
+                continue
             if need.intersection(out_slots):
                 chosen.append(gi)
                 need.update(in_slots)
@@ -310,6 +323,7 @@ class OneODE:
             inputs.append({n: vals[j] for n, j in zip(names, slots)})
         for c, values in zip(due, inputs):
             c[1].sample(t, values)
+        self._held(t, list(x), self.vals)
 
     def _sample_instants(self, form) -> list[float]:
         t0, t1, ts = self.exp.start_time, self.exp.stop_time, form.sample_time

@@ -145,6 +145,40 @@ def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: in
     return lines
 
 
+def rhs_rates(names: tuple[str, ...] = ("force_step", "velocity_step"), calls: int = 1000,
+              repeat: int = 15) -> list[str]:
+    """Right-hand-side calls per second of the one-ODE model (``scenarios.one_ode``) and of the papers'
+    hand-coupled references (``ChoReference``, ``KimReference``) at the same state, on the solver's numpy
+    arrays (Radau) and on plain lists (the RK4 baseline); best of ``repeat`` interleaved runs of ``calls``."""
+    from ..reference import hand_coupled_model, reference_model
+
+    lines = []
+    for name in names:
+        old, new = hand_coupled_model(resolve_scenario(name)), reference_model(resolve_scenario(name))
+        x = np.asarray(new.x0(), float) + 3.0 * new.atol()
+        if old.controller is not None:
+            old.sample_controller(0.0, x)
+            new.sample_controllers(0.0, x)
+        u = old.u_held if old.controller is not None else old.command(0.01)
+        xl = x.tolist()
+        cases = {"hand_array": lambda: old.rhs(0.01, x, u), "one_ode_array": lambda: new.rhs(0.01, x),
+                 "hand_list": lambda: old.rhs(0.01, xl, u), "one_ode_list": lambda: new.rhs_list(0.01, xl)}
+        best = dict.fromkeys(cases, math.inf)
+        for _ in range(repeat):
+            for key, f in cases.items():
+                t0 = time.perf_counter()
+                for _ in range(calls):
+                    f()
+                best[key] = min(best[key], time.perf_counter() - t0)
+        rate = {k: calls / v for k, v in best.items()}
+        lines.append(f"rhs_{name}: " + " ".join(f"{k}={v:.0f}/s" for k, v in rate.items())
+                     + f" one_ode/hand array={rate['one_ode_array'] / rate['hand_array']:.2f}"
+                     f" list={rate['one_ode_list'] / rate['hand_list']:.2f}")
+    for line in lines:
+        print(line, flush=True)
+    return lines
+
+
 def serial_runs_per_s(points: list[dict], fmu_dir: Path | None = None, name: str = "velocity_step") -> float:
     """Runs per second of the same points run one after another in this process (instances warm): the
     baseline a cluster's throughput is divided by."""

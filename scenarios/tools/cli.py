@@ -273,6 +273,10 @@ def cmd_bench(args) -> int:
         from .bench import bench_sweep
         bench_sweep(args.sweep, Path(args.fmus))
         return 0
+    if args.rhs:
+        from .bench import rhs_rates
+        rhs_rates()
+        return 0
     main(names, Path(args.fmus), args.repeat)
     return 0
 
@@ -376,6 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
     pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     pb.add_argument("--sweep", type=int, metavar="RUNS", help="instead: sweep throughput on 1 and 2 workers")
+    pb.add_argument("--rhs", action="store_true",
+                    help="instead: right-hand-side calls/s of the one-ODE model against the hand-coupled references")
     pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")
     pb.set_defaults(func=cmd_bench)
     return p
