@@ -145,11 +145,12 @@ def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: in
     return lines
 
 
-def rhs_rates(names: tuple[str, ...] = ("force_step", "velocity_step"), calls: int = 1000,
+def rhs_rates(names: tuple[str, ...] = ("force_step", "velocity_step"), calls: int = 2000,
               repeat: int = 15) -> list[str]:
     """Right-hand-side calls per second of the one-ODE model (``scenarios.one_ode``) and of the papers'
     hand-coupled references (``ChoReference``, ``KimReference``) at the same state, on the solver's numpy
-    arrays (Radau) and on plain lists (the RK4 baseline); best of ``repeat`` interleaved runs of ``calls``."""
+    arrays (Radau) and on plain lists (the RK4 baseline); best of ``repeat`` interleaved runs of ``calls``,
+    in CPU time of this process (on a shared machine the wall time mostly measures the other processes)."""
     from ..reference import hand_coupled_model, reference_model
 
     lines = []
@@ -166,10 +167,10 @@ def rhs_rates(names: tuple[str, ...] = ("force_step", "velocity_step"), calls: i
         best = dict.fromkeys(cases, math.inf)
         for _ in range(repeat):
             for key, f in cases.items():
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 for _ in range(calls):
                     f()
-                best[key] = min(best[key], time.perf_counter() - t0)
+                best[key] = min(best[key], time.process_time() - t0)
         rate = {k: calls / v for k, v in best.items()}
         lines.append(f"rhs_{name}: " + " ".join(f"{k}={v:.0f}/s" for k, v in rate.items())
                      + f" one_ode/hand array={rate['one_ode_array'] / rate['hand_array']:.2f}"
