@@ -74,7 +74,7 @@ def cmd_run(args) -> int:
     with files.StopFlag() as stop:
         try:
             result = run_to_files(args.name, out, overrides, Path(args.fmus), show_progress=not args.quiet,
-                                  stop=stop)
+                                  stop=stop, one_ode=args.one_ode)
         except RunInterrupted as exc:
             raise _interrupted(stop, exc, out / (name + ".csv")) from None
         except files.WriteError as exc:
@@ -83,8 +83,10 @@ def cmd_run(args) -> int:
         print(f"error: {result.error} (rows up to the failure in {out / (name + '.csv')})", file=sys.stderr)
         return 1
     if not args.quiet:
+        how = (f"one ODE, {result.meta['rhs_evaluations']} right-hand-side evaluations" if args.one_ode
+               else f"{result.steps} steps")
         print(f"wrote {out / (name + '.csv')} and {out / (name + '.png')} "
-              f"({result.steps} steps, {result.wall_time:.2f} s wall)")
+              f"({how}, {result.wall_time:.2f} s wall)")
     return 0
 
 
@@ -272,6 +274,10 @@ def cmd_bench(args) -> int:
         from .bench import bench_sweep
         bench_sweep(args.sweep, Path(args.fmus))
         return 0
+    if args.rhs:
+        from .bench import rhs_rates
+        rhs_rates()
+        return 0
     main(names, Path(args.fmus), args.repeat)
     return 0
 
@@ -313,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also record this variable (repeatable; 'all': every output and driven input)")
     pr.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="named parameter, stop_time, step_size, coupling, instance.step or instance.parameter")
+    pr.add_argument("--one-ode", action="store_true",
+                    help="integrate the circuit as one ODE (the FMUs' continuous forms, Radau) instead of "
+                         "co-simulating it: the same CSV columns, no FMU loaded")
     _io(pr)
     pr.set_defaults(func=cmd_run)
     pa = sub.add_parser("run-all", help="run every scenario with its defaults",
@@ -372,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
     pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     pb.add_argument("--sweep", type=int, metavar="RUNS", help="instead: sweep throughput on 1 and 2 workers")
+    pb.add_argument("--rhs", action="store_true",
+                    help="instead: right-hand-side calls/s of the one-ODE model against the hand-coupled references")
     pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")
     pb.set_defaults(func=cmd_bench)
     return p
