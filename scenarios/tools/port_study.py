@@ -18,8 +18,9 @@ measures
     which the run does not diverge, and the largest at which it also stays within :data:`TOLERANCE_PCT` %.
     The grid is scanned downwards from 1e-2 s (or from the smallest per-instance step of the experiment, a
     controller's sample period: above it the controller would sample at the plant step, which is another
-    system than the reference) and stops at the first step within the tolerance, or before a run would take
-    more than ``--max-steps`` communication steps (then the limit is reported as below the last step tried).
+    system than the reference; below it only the steps that divide that period) and stops at the first step
+    within the tolerance, or before a run would take more than ``--max-steps`` communication steps (then the
+    limit is reported as below the last step tried).
     A run *diverges* when an FMU step fails (``result.error``), a headline signal is not finite, or it leaves
     the reference's band [min, max] widened by :data:`DIVERGED_BANDS` times the reference's range on each side.
 
@@ -103,7 +104,9 @@ class Level:
     def describe(self) -> str:
         if self.uniform:
             return "+".join(c for c in CATEGORIES if c in next(iter(self.categories.values())))
-        return ", ".join(f"{k}: " + "+".join(c for c in CATEGORIES if c in cats) for k, cats in self.categories.items())
+        reduced = {k: c for k, c in self.categories.items() if c != frozenset(CATEGORIES)}
+        return "; ".join(f"{k}: " + "+".join(c for c in CATEGORIES if c in cats) for k, cats in reduced.items()) + \
+            "; other kinds: all"
 
 
 def uniform_level(name: str, coupling: str) -> Level:
@@ -224,8 +227,6 @@ class ScenarioStudy:
         self.fmu_dir = fmu_dir
         self.max_steps = max_steps
         base = resolve_scenario(name, {})
-        if not base.scenario.reference:
-            raise ScenarioError(f"scenario {name} has no monolithic reference; the study compares against it")
         window, why = STUDY.get(name, (None, "")) if not whole_run else ({}, "the whole run")
         if window is None:
             e = base.experiment
@@ -239,6 +240,10 @@ class ScenarioStudy:
         self.stop = probe.experiment.stop_time - probe.experiment.start_time
         self.headline = list(probe.experiment.headline)
         self.h_max = min([GRID[-1], *probe.experiment.steps.values()])
+        #: the grid steps at most h_max that divide every per-instance step (a controller then samples at
+        #: its own instants, as in the reference, not at the first plant step after them)
+        self.grid = [h for h in reversed(GRID) if h <= self.h_max * (1 + 1e-9)
+                     and all(abs(hi / h - round(hi / h)) < 1e-6 for hi in probe.experiment.steps.values())]
         from ..reference import simulate_reference
 
         t = time.perf_counter()
@@ -289,7 +294,7 @@ class ScenarioStudy:
         The largest *stable* step is the largest step tried below the smallest one that diverged (a coarse
         step takes only a few steps in the window, too few for an instability to grow, and a plain cut can
         have an unstable band between stable steps): every step tried below it was stable."""
-        grid = [h for h in reversed(GRID) if h <= self.h_max * (1 + 1e-9)]
+        grid = self.grid
         within = None
         tried = []
         stopped = ""
