@@ -71,7 +71,8 @@ GRID = tuple(round(m * 10.0 ** e, 12) for e in range(-6, -2) for m in (1, 2, 5))
 TOLERANCE_PCT = 1.0
 #: a run has diverged once a headline signal leaves the reference's [min, max] by this many ranges
 DIVERGED_BANDS = 1.0
-#: most communication steps one run of the step search may take (at some 2-10 ms per step: under a minute)
+#: most communication steps one run of the step search may take (at 2-10 ms per step on a loaded machine, some
+#: 40 s to 3 minutes)
 MAX_SEARCH_STEPS = 20_000
 #: a scenario not in STUDY runs its first this many steps (at its own step) as its study window
 DEFAULT_WINDOW_STEPS = 2000
@@ -128,6 +129,7 @@ def parse_level(text: str) -> Level:
             raise ScenarioError(f"--level {text!r}: {exc}") from None
 
     if ":" not in spec:
+        cats(spec)
         return uniform_level(name.strip(), "interface_jacobian" if spec.strip() == "full" else spec.strip())
     per = {k: frozenset(CATEGORIES) for k in PORT_KINDS}
     for item in spec.split(","):

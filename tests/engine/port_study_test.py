@@ -134,3 +134,20 @@ def test_study_command_runs(fmu_dir, tmp_path, capsys):
     assert level["connections"] == len(resolve_scenario("force_step", {}).system.connections)
     assert level["largest_within"] is not None
     assert port_study.main(["force_step", "--level", "bad"]) == 2
+    assert port_study.main(["force_step", "--level", "x=foo"]) == 2
+    assert port_study.main(["force_step", "--level", "x=pneumatic:zoh"]) == 2
+
+
+@pytest.mark.parametrize("scenario", ["velocity_step", "position_servo"])
+def test_counts_of_the_other_circuits(scenario):
+    """The counts are generic: the motor and servovalve circuits are counted from the registry too (ppcv_motor
+    resolves once the two-chamber GearMotor is in)."""
+    rs = resolve_scenario(scenario, {})
+    rows = port_study.port_counts(rs, port_study.uniform_level("zoh", "zoh"))
+    kinds = {r["kind"] for r in rows}
+    assert "hydraulic" in kinds
+    for r in rows:
+        if r["kind"] == "hydraulic":
+            assert r["variables"] == 3                  # flow, flow_point, pressure
+        if r["kind"] == "rotational":
+            assert (r["variables"], r["of"]) == (4, 5)  # all but the damping
