@@ -246,14 +246,12 @@ def _valve_cylinder(valve_fmu: str):
 
 
 #: co-simulation at the papers' 0.1 ms against the one ODE, max error / range: ProportionalValve measured
-#: 8.2e-6 (p_A, p_B, F; y 2.0e-6); the Servovalve case runs once it has work ports A/B (h1), bound not measured
-VALVE_CYLINDER_TOL = {"ProportionalValve": 1e-4, "Servovalve": 1e-3}
+#: 8.2e-6 (p_A, p_B, F; y 2.0e-6), Servovalve 5.2e-7 (every column)
+VALVE_CYLINDER_TOL = {"ProportionalValve": 1e-4, "Servovalve": 1e-5}
 
 
 @pytest.mark.parametrize("valve_fmu", ["ProportionalValve", "Servovalve"])
 def test_valve_cylinder_circuit_is_the_cosimulation_limit(fmu_dir, valve_fmu):
-    if "Q_A" not in {v.name for v in adapter_class(valve_fmu).OUTPUTS}:
-        pytest.skip(f"{valve_fmu} has no work ports A/B yet (issue 21)")
     from scenarios.run import simulate
 
     over = dict(stop_time=0.03, step_size=1e-4)
