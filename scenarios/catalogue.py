@@ -22,6 +22,13 @@ A scenario is ``scenarios/experiments/<name>.toml``::
     time = 0.0
     initial = 0.0
     final = "$amplitude"
+    [hooks]                           # optional: what the engine cannot know ("package.module:function")
+    derived = "scenarios.papers.kim_hooks:derived"   # (resolved, result) -> result with extra columns
+    metrics = "scenarios.papers.kim_hooks:metrics"   # (resolved, result, generic) -> the sweep's metrics
+    plot = "scenarios.papers.kim_hooks:plot"         # (ax, column, result, scale) -> None, per PNG panel
+
+Hooks are checked for their form here and imported when first used (:mod:`scenarios.hooks`, which
+documents each signature); a scenario without them gets the generic metrics and the plain plot.
 
 ``--set`` accepts a named parameter, ``stop_time``, ``step_size``,
 ``output_interval``, ``coupling``, ``<instance>.step`` or any FMU parameter as
@@ -37,6 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .hooks import parse_hooks
 from .model import Experiment, Scenario, ScenarioError, ScenarioParameter, Signal
 from .signals import resolve
 from .ssp import read_ssd
@@ -95,7 +103,8 @@ def _parse_scenario(name: str, path: Path) -> Scenario:
         headline=list(raw.get("headline", [])),
         output_interval=raw.get("output_interval"),
     )
-    return Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path))
+    return Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path),
+                    hooks=parse_hooks(raw.get("hooks"), str(path)))
 
 
 @dataclass

@@ -4,7 +4,7 @@
   and connections, read from and written to ``SystemStructure.ssd``;
 * :class:`Experiment` -- stop time, communication steps, ordering, input
   signals, recorded outputs and the scenario's named, settable parameters;
-* :class:`Scenario` -- both, with a name and a one-line description.
+* :class:`Scenario` -- both, with a name, a one-line description and the scenario's hooks.
 """
 from __future__ import annotations
 
@@ -87,3 +87,6 @@ class Scenario:
     parameters: dict[str, ScenarioParameter] = field(default_factory=dict)
     reference: str = ""           #: name of the monolithic reference model
     source: str = ""              #: file the scenario was read from
+    #: ``[hooks]`` of the experiment file: key (derived, metrics, plot) -> "package.module:function"
+    #: (:mod:`scenarios.hooks`; imported when first used)
+    hooks: dict[str, str] = field(default_factory=dict)

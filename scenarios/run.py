@@ -18,6 +18,7 @@ import numpy as np
 
 from .catalogue import ResolvedScenario, resolve_scenario
 from . import files
+from .hooks import hook
 from .master import CosimResult, Master, RunInterrupted
 from .model import ScenarioError
 
@@ -80,45 +81,10 @@ class Progress:
             self.bar = None
 
 
-def itae_response(t: np.ndarray, reference: float, omega: float) -> np.ndarray:
-    """Step response of the 3rd-order ITAE prototype (Kim & Chang eq. 37) to ``reference``.
-
-    ``omega^3 / (s^3 + 1.75 omega s^2 + 2.15 omega^2 s + omega^3)`` by partial fractions of ``G(s)/s`` (simple
-    poles): ``y = 1 + sum_i omega^3 / (p_i prod_{j != i} (p_i - p_j)) exp(p_i t)``.  numpy only -- importing
-    python-control here cost a sweep worker 2 s of warm-up."""
-    poles = np.roots([1.0, 1.75 * omega, 2.15 * omega ** 2, omega ** 3])
-    tau = np.asarray(t, dtype=float) - float(np.asarray(t).ravel()[0])
-    y = np.ones_like(tau, dtype=complex)
-    for i, p in enumerate(poles):
-        others = np.prod([p - q for j, q in enumerate(poles) if j != i])
-        y += omega ** 3 / (p * others) * np.exp(p * tau)
-    return reference * y.real
-
-
 def _add_derived(resolved: ResolvedScenario, result: CosimResult) -> CosimResult:
-    """Columns that are not FMU outputs, for the velocity loop: the ideal responses.
-
-    ``itae.omega``: the continuous ITAE prototype (Kim & Chang eq. 37) for the reference step;
-    ``ideal.omega``: the sampled design on its own model (:func:`components.kim_controller.ideal_response`).
-    """
-    if resolved.scenario.reference != "kim" or "reference" not in resolved.values or result.signals.size < 2:
-        return result
-    from components.kim_controller import StateFeedback, ideal_response
-
-    from .reference import component_parameters
-    params = component_parameters(resolved, "controller")
-    sig = result.signals
-    names = list(sig.dtype.names) + ["itae.omega", "ideal.omega"]
-    out = np.zeros(sig.shape, dtype=[(n, "f8") for n in names])
-    for n in sig.dtype.names:
-        out[n] = sig[n]
-    if sig.size:
-        r = resolved.values["reference"]
-        out["itae.omega"] = itae_response(sig["time"], r, params.omega_c)
-        out["ideal.omega"] = ideal_response(StateFeedback(params), r, sig["time"])
-    result.signals = out
-    result.units.update({"itae.omega": "rad/s", "ideal.omega": "rad/s"})
-    return result
+    """Columns that are not FMU outputs: the scenario's ``derived`` hook (:mod:`scenarios.hooks`), if any."""
+    fn = hook(resolved.scenario, "derived")
+    return fn(resolved, result) if fn is not None else result
 
 
 def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=None, stop=None) -> CosimResult:
@@ -126,6 +92,7 @@ def simulate(resolved: ResolvedScenario, fmu_dir: Path | None = None, progress=N
 
     ``stop``: a :class:`scenarios.files.StopFlag` polled between steps; stopped (or on Ctrl-C) it raises
     :class:`~scenarios.master.RunInterrupted` holding every row up to then."""
+    hook(resolved.scenario, "derived")              # a hook that cannot be imported: refused before the run
     master = Master(resolved.system, resolved.experiment, Path(fmu_dir or DEFAULT_FMU_DIR), resolved.coupling)
     try:
         result = master.run(progress=progress, stop=stop)
@@ -194,35 +161,31 @@ def write_csv(result: CosimResult, path: Path) -> None:
     files.commit(_prepare_csv(result, path))
 
 
-def plot(result: CosimResult, headline: list[str], path: Path, title: str = "") -> None:
-    """PNG of the headline signals, one panel each (display units: bar, mm)."""
+def plot(result: CosimResult, headline: list[str], path: Path, title: str = "", panel=None) -> None:
+    """PNG of the headline signals, one panel each (display units: bar, mm).  ``panel``: a scenario's
+    ``plot`` hook, ``panel(ax, column, result, scale)`` after each signal is drawn (:mod:`scenarios.hooks`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    files.write_with(path, lambda t: _save_figure(result, headline, t, title))
+    files.write_with(path, lambda t: _save_figure(result, headline, t, title, panel))
 
 
-def _save_figure(result: CosimResult, headline: list[str], path: Path, title: str = "") -> None:
+def _save_figure(result: CosimResult, headline: list[str], path: Path, title: str = "", panel=None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols = [h for h in headline if h in result.signals.dtype.names]
-    extra = [c for c in ("itae.omega", "ideal.omega") if c in result.signals.dtype.names]
     fig, axes = plt.subplots(len(cols), 1, figsize=(8, 2.2 * len(cols) + 0.6), sharex=True, squeeze=False)
     t = result.time
     for ax, col in zip(axes[:, 0], cols):
         unit = result.units.get(col, "")
         disp, factor = DISPLAY.get(unit, (unit, 1.0))
         ax.plot(t, result[col] * factor, label=col)
-        if col == "motor.omega":
-            for e in extra:
-                ax.plot(t, result[e], "--", lw=0.9, label={"itae.omega": "ITAE (continuous)",
-                                                            "ideal.omega": "design on exact model"}[e])
         ax.set_ylabel(f"{col}\n[{disp}]" if disp else col)
         ax.grid(True, alpha=0.3)
-        if col == "motor.omega" and extra:
-            ax.legend(loc="lower right")
+        if panel is not None:
+            panel(ax, col, result, factor)
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         fig.suptitle(title, fontsize=10)
@@ -245,6 +208,7 @@ def run_to_files(name: str, out: Path, overrides: dict[str, Any], fmu_dir: Path 
     raises :class:`scenarios.files.WriteError` naming the file and leaves an earlier run's three files as
     they were, never a new CSV beside an old meta and plot."""
     resolved = resolve_scenario(name, overrides)
+    hook(resolved.scenario, "plot")                 # imported before the run, as the derived hook is
     bar = Progress(name) if show_progress else None
     try:
         result = simulate(resolved, fmu_dir, bar, stop)
@@ -264,8 +228,9 @@ def _write_set(result: CosimResult, resolved: ResolvedScenario, out: Path, name:
     pairs = _prepare_csv(result, out / f"{name}.csv")
     try:
         png = out / f"{name}.png"
+        panel = hook(resolved.scenario, "plot")
         pairs.append((files.prepare(png, lambda t: _save_figure(result, resolved.experiment.headline, t,
-                                                                resolved.scenario.description)), png))
+                                                                resolved.scenario.description, panel)), png))
     except BaseException:
         files.discard(t for t, _ in pairs)
         raise

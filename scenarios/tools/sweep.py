@@ -42,46 +42,12 @@ import numpy as np
 
 from .. import files
 from ..model import ScenarioError
+from .metrics import scenario_metrics  # noqa: F401 -- its home was here
 
 SWEEP_VERSION = 2
 #: most points one study may have (checked from the axis lengths or --runs, before anything is allocated);
 #: at 100 runs/s this is some three hours on two cores
 MAX_POINTS = 1_000_000
-
-
-# --- what a run computes ---------------------------------------------------------------------------------
-def scenario_metrics(name: str, resolved, result) -> dict[str, float]:
-    """Metrics of one run: final and extreme values of the headline signals, plus the scenario's own."""
-    m: dict[str, float] = {}
-    sig = result.signals
-    for col in resolved.experiment.headline:
-        v = sig[col]
-        m[f"{col}.final"] = float(v[-1])
-        m[f"{col}.max"] = float(np.max(v))
-    # growth of the oscillation of the first headline signal: > 1 means it is growing (unstable)
-    h0 = sig[resolved.experiment.headline[0]]
-    n10 = max(2, h0.size // 10)
-    prev, last = np.ptp(h0[-2 * n10:-n10]), np.ptp(h0[-n10:])
-    m["tail_growth"] = float(last / prev) if prev > 0 else (math.inf if last > 0 else 1.0)
-    if "controller.r" in sig.dtype.names:
-        r = float(sig["controller.r"][-1])
-        y = sig["motor.omega"] if "motor.omega" in sig.dtype.names else sig["cylinder.F"]
-        if r:
-            m["steady_state_error"] = float((r - y[-1]) / r)
-            before = sig["time"] < (resolved.values.get("load_on", math.inf) if resolved.values.get("load_torque")
-                                    else math.inf)
-            m["overshoot_pct"] = float(100 * max(0.0, (np.max(y[before]) - r) / abs(r)))
-            tail = sig["time"] >= sig["time"][-1] - 0.05
-            m["settled"] = float(np.ptp(y[tail]) < 0.01 * abs(r))
-    if name == "velocity_step" and resolved.values.get("load_torque"):
-        from ..papers.reproduce_kim import Run, step_metrics
-        v = resolved.values
-        run = Run("sweep", "", "", v["reference"], v["load_torque"], v["load_on"], v["load_off"])
-        km = step_metrics(sig["time"], sig["motor.omega"], sig["itae.omega"], run, sig["ideal.omega"])
-        m["load_dip"] = km["load_dip"] if km["load_dip"] is not None else math.nan
-        m["recovery_s"] = km["recovery_s"] if km["recovery_s"] is not None else math.nan
-        m["ss_error_0p9s"] = km["ss_error_0p9s"]
-    return m
 
 
 def normalise(settings: dict[str, Any]) -> dict[str, Any]:
@@ -795,9 +761,11 @@ def check_points(name: str, points: list[dict], fmu_dir: Path) -> None:
     import copy
 
     from ..catalogue import EXPERIMENT_KEYS, load_scenario, resolve_scenario
+    from ..hooks import check_hooks
     from ..master import Master, check_experiment
 
     scenario = load_scenario(name)
+    check_hooks(scenario)                               # a hook that cannot be imported fails every run
     choice_keys = {k for k, p in scenario.parameters.items() if p.choices}
     timing = set(EXPERIMENT_KEYS)
 

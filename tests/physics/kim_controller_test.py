@@ -105,11 +105,11 @@ def test_bad_mode_is_refused():
 
 
 def test_itae_prototype_by_partial_fractions_equals_python_control():
-    """scenarios.run.itae_response (numpy partial fractions, no python-control import in workers) against
-    control.step_response of eq. (37)."""
+    """scenarios.papers.kim_hooks.itae_response (numpy partial fractions, no python-control import in
+    workers) against control.step_response of eq. (37)."""
     import control
 
-    from scenarios.run import itae_response
+    from scenarios.papers.kim_hooks import itae_response
 
     t = np.linspace(0.0, 0.4, 401)
     for omega in (5.0, 50.0):
