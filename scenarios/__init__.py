@@ -16,7 +16,7 @@ if "-m" in _argv[:-1] and _argv[_argv.index("-m") + 1] == "scenarios" and _sys.a
     # ``python -m scenarios``: SIGINT blocked while numpy and the runner load, until the command line's main()
     # (scenarios/tools/cli.py) takes it.  A Ctrl-C meanwhile then ends as one line, and every thread a library
     # starts here (BLAS) inherits the block, so SIGINT only ever reaches the main thread -- which the sweep
-    # needs to start its local workers with SIGINT ignored (scenarios/tools/sweep.make_client)
+    # needs to start its local workers with SIGINT ignored (scenarios/tools/sweep_cluster.make_client)
     _signal.pthread_sigmask(_signal.SIG_BLOCK, {_signal.SIGINT})
 
 from .model import ScenarioError  # noqa: E402
