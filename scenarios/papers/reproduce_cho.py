@@ -7,12 +7,17 @@ From the linear model (``components.cho_linear``, python-control): Bode diagrams
 root loci with the breakaway gain (Figs. 3.8, 4.4), and the PID pole-placement systems (3.10-3.12,
 4.6-4.7).  Writes the PNGs (paper figure number in the name), the CSVs, ``metrics.json`` and
 ``report.md``.
+
+The pipeline is reproduce_kim's: :func:`run_all` (every co-simulation, CSVs) -> :func:`compute_metrics` (the
+numbers, with the linear model) -> :func:`write_figures` -> :func:`report`.
 """
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -23,6 +28,7 @@ from components.cho_linear import (ChoLinearParameters, bandwidth_hz, breakaway_
 from .calibrate_cho import TARGETS, UNKNOWNS, calibrate
 from ..catalogue import resolve_scenario
 from ..reference import component_parameters
+from ..master import CosimResult
 from ..run import Progress, simulate, write_csv
 
 PAPER = {"force_step_rise_ms": 100.0, "force_step_delay_ms": 39.0, "position_step_rise_ms": 100.0,
@@ -166,14 +172,109 @@ class _Ticker:
             self.bar(min(1.0, self.done / self.total))
 
 
-def _open_loop_steps(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
+# --- runs: every co-simulation, each written as a CSV --------------------------------------------------------
+@dataclass
+class Runs:
+    """The co-simulations the figures and numbers come from."""
+
+    step: CosimResult                       #: 5 V open-loop step, 0.5 s (Figs. 3.2/3.3)
+    experiment: Any                         #: ``calibrate("experiment")``: the experiment's parameter set
+    experiment_step: CosimResult            #: the same step with that set
+    sine: CosimResult                       #: 1 Hz open-loop tracking (Figs. 3.6/4.2)
+    frequency_response: list[dict]          #: small-signal F/v_i and y/v_i (:func:`simulated_frequency_response`)
+    closed_loop: dict[float, CosimResult]   #: P force loop at each of :data:`KP_VALUES` (Fig. 3.9)
+    position_pid: CosimResult               #: the PID position loop, for comparison
+
+
+def _ok(run: CosimResult, what: str) -> CosimResult:
+    if run.error:
+        raise RuntimeError(f"{what}: {run.error}")
+    return run
+
+
+def _experiment_step(fmu_dir) -> tuple[Any, CosimResult]:
+    """The second calibration (the experiment's 84/40 ms) and the open-loop step co-simulated with it."""
+    cal = calibrate("experiment")
+    valve = {f"valve.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "pressure_valve"}
+    cyl = {f"cylinder.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "cylinder"}
+    ps = cal.values["supply_pressure"]
+    run = simulate(resolve_scenario("force_step", dict(stop_time=0.5, **valve, **cyl, **{
+        "cylinder.initial_pressure_a": ps / 2, "cylinder.initial_pressure_b": ps / 2})), fmu_dir)
+    return cal, _ok(run, "experiment set")
+
+
+def run_all(out: Path, fmu_dir=None, tick=lambda n=1: None) -> Runs:
+    """Every co-simulation of the reproduction; the CSVs go to ``out/csv``."""
+    csv = Path(out) / "csv"
+    step = _ok(simulate(resolve_scenario("force_step", dict(stop_time=0.5)), fmu_dir), "open-loop step")
+    write_csv(step, csv / "fig3_2_3_3_step.csv")
+    tick()
+    cal, experiment_step = _experiment_step(fmu_dir)
+    tick()
+    sine = _ok(simulate(resolve_scenario("force_sine", {}), fmu_dir), "1 Hz tracking")
+    write_csv(sine, csv / "fig3_6_4_2_sine.csv")
+    tick()
+    frequency_response = simulated_frequency_response(fmu_dir=fmu_dir)
+    tick(2)
+    closed = {}
+    for kp in KP_VALUES:
+        run = _ok(simulate(resolve_scenario("force_p_control", dict(Kp=kp, reference=CLOSED_LOOP_REFERENCE_N)),
+                           fmu_dir), f"P force loop K_p = {kp:g}")
+        write_csv(run, csv / f"fig3_9_Kp{kp:g}.csv")
+        closed[kp] = run
+        tick()
+    pos = _ok(simulate(resolve_scenario("position_pid", {}), fmu_dir), "PID position loop")
+    write_csv(pos, csv / "position_pid.csv")
+    tick()
+    return Runs(step, cal, experiment_step, sine, frequency_response, closed, pos)
+
+
+# --- metrics: the numbers, from the runs and the linear model ------------------------------------------------
+def compute_metrics(p: ChoLinearParameters, runs: Runs) -> dict:
+    """Every number of ``metrics.json``: the co-simulated step timings, the experiment set, the frequency
+    response against G_fu and G_yu, the root-locus quantities, the closed loops at the thesis's gains, the
+    highest P-control bandwidths and the PID pole-placement counts."""
+    gf, gy = g_fu(p), g_yu(p)
+    m: dict = {}
+    fr, fd = step_timing(runs.step.time, runs.step["cylinder.F"])
+    pr, pd = step_timing(runs.step.time, runs.step["cylinder.y"])
+    m.update(force_step_rise_ms=1e3 * fr, force_step_delay_ms=1e3 * fd, position_step_rise_ms=1e3 * pr,
+             position_step_delay_ms=1e3 * pd)
+    rise, delay = step_timing(runs.experiment_step.time, runs.experiment_step["cylinder.F"])
+    m["experiment_set"] = dict(values=runs.experiment.values, linear=runs.experiment.reached,
+                               force_step_rise_ms=1e3 * rise, force_step_delay_ms=1e3 * delay)
+    m.update(frequency_response_check=compare_bode(runs.frequency_response, p), force_bandwidth_hz=bandwidth_hz(gf),
+             position_bandwidth_hz=bandwidth_hz(gy))
+    m["breakaway_Kp"] = breakaway_gain(gf)
+    m["position_breakaway_Kp"] = breakaway_gain(gy)
+    m["force_loop_zeros"] = [[float(z.real), float(z.imag)] for z in gf.zeros()]
+    m["load_poles"] = [[float(z.real), float(z.imag)] for z in load_poles(p)]
+    m["open_loop_poles"] = [[float(z.real), float(z.imag)] for z in gf.poles()]
+    m["closed_loop"] = {f"{kp:g}": closed_loop_metrics(p, kp, run) for kp, run in runs.closed_loop.items()}
+    bw = {}
+    for limit in OVERSHOOT_LIMITS_PCT:
+        (bf, kf), (bp, kpos) = max_bandwidth(gf, limit), max_bandwidth(gy, limit)
+        bw[f"{limit:g}"] = {"force": bf, "force_Kp": kf, "position": bp, "position_Kp": kpos,
+                            "force_steady_state_error": float(1 / (1 + kf * control.dcgain(gf)))}
+    m["p_control_max_bandwidth_hz"] = bw
+    m["pid_pole_placement"] = pid_analysis(p)
+    m["parameters"] = {k: getattr(p, k) for k in p.__dataclass_fields__}
+    return m
+
+
+# --- figures: the PNGs, from the runs, the metrics and the linear model --------------------------------------
+def write_figures(out: Path, p: ChoLinearParameters, runs: Runs, metrics: dict) -> None:
+    """Every figure analogue (paper figure number in the file name)."""
+    out = Path(out)
+    _open_loop_figures(out, p, runs.step, metrics)
+    _tracking_figures(out, p, runs.sine)
+    _bode_figures(out, p, metrics["frequency_response_check"])
+    _root_locus_figures(out, p, metrics)
+    _closed_loop_figure(out, runs.closed_loop, metrics)
+
+
+def _open_loop_figures(out: Path, p: ChoLinearParameters, step: CosimResult, metrics: dict) -> None:
     """Figs. 3.2/3.3: 5 V open-loop steps, co-simulated, against the linear model."""
-    step = simulate(resolve_scenario("force_step", dict(stop_time=0.5)), fmu_dir)
-    write_csv(step, out / "csv" / "fig3_2_3_3_step.csv")
-    fr, fd = step_timing(step.time, step["cylinder.F"])
-    pr, pd = step_timing(step.time, step["cylinder.y"])
-    metrics.update(force_step_rise_ms=1e3 * fr, force_step_delay_ms=1e3 * fd, position_step_rise_ms=1e3 * pr,
-                   position_step_delay_ms=1e3 * pd)
     t_lin = np.linspace(0, 0.5, 5001)
     amp = float(step["valve.v_i"][-1])
     for fig, col, g, unit, scale, key in (("fig3_2", "cylinder.F", g_fu(p), "kN", 1e-3, "force"),
@@ -197,25 +298,8 @@ def _open_loop_steps(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) 
              f"{key} response to a {amp:g} V step (open loop)")
 
 
-def _experiment_set(fmu_dir, metrics: dict) -> None:
-    """The second calibration (the experiment's 84/40 ms): the linear model's numbers and a co-simulated step."""
-    cal = calibrate("experiment")
-    valve = {f"valve.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "pressure_valve"}
-    cyl = {f"cylinder.{k}": v for k, v in cal.values.items() if UNKNOWNS[k][0] == "cylinder"}
-    ps = cal.values["supply_pressure"]
-    run = simulate(resolve_scenario("force_step", dict(stop_time=0.5, **valve, **cyl, **{
-        "cylinder.initial_pressure_a": ps / 2, "cylinder.initial_pressure_b": ps / 2})), fmu_dir)
-    if run.error:
-        raise RuntimeError(f"experiment set: {run.error}")
-    rise, delay = step_timing(run.time, run["cylinder.F"])
-    metrics["experiment_set"] = dict(values=cal.values, linear=cal.reached, force_step_rise_ms=1e3 * rise,
-                                     force_step_delay_ms=1e3 * delay)
-
-
-def _tracking(out: Path, fmu_dir, p: ChoLinearParameters) -> None:
+def _tracking_figures(out: Path, p: ChoLinearParameters, sine: CosimResult) -> None:
     """Figs. 3.6/4.2: 1 Hz open-loop tracking against the linear model."""
-    sine = simulate(resolve_scenario("force_sine", {}), fmu_dir)
-    write_csv(sine, out / "csv" / "fig3_6_4_2_sine.csv")
     for fig, col, g, unit, scale in (("fig3_6", "cylinder.F", g_fu(p), "kN", 1e-3),
                                      ("fig4_2", "cylinder.y", g_yu(p), "mm", 1e3)):
         _, lin = control.forced_response(control.ss(g), T=sine.time, U=sine["valve.v_i"])
@@ -235,11 +319,8 @@ def _tracking(out: Path, fmu_dir, p: ChoLinearParameters) -> None:
              "open-loop tracking")
 
 
-def _bode(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
-    """Figs. 3.5/4.1: Bode diagrams with small-signal co-simulation points."""
-    cmp = compare_bode(simulated_frequency_response(fmu_dir=fmu_dir), p)
-    metrics.update(frequency_response_check=cmp, force_bandwidth_hz=bandwidth_hz(g_fu(p)),
-                   position_bandwidth_hz=bandwidth_hz(g_yu(p)))
+def _bode_figures(out: Path, p: ChoLinearParameters, cmp: list[dict]) -> None:
+    """Figs. 3.5/4.1: Bode diagrams with the small-signal co-simulation points."""
     w = np.logspace(0, 4.5, 600)
     for fig, g, key in (("fig3_5", g_fu(p), "F"), ("fig4_1", g_yu(p), "y")):
         def plot(axes, g=g, key=key):
@@ -262,16 +343,10 @@ def _bode(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
              f"of G_{'fu' if key == 'F' else 'yu'} with small-signal co-simulation points", nrows=2)
 
 
-def _root_loci(out: Path, p: ChoLinearParameters, metrics: dict) -> None:
-    """Figs. 3.8/4.4: root loci, the breakaway gains, zeros against the load poles."""
-    gf, gy = g_fu(p), g_yu(p)
-    metrics["breakaway_Kp"] = breakaway_gain(gf)
-    metrics["position_breakaway_Kp"] = breakaway_gain(gy)
-    metrics["force_loop_zeros"] = [[float(z.real), float(z.imag)] for z in gf.zeros()]
-    metrics["load_poles"] = [[float(z.real), float(z.imag)] for z in load_poles(p)]
-    metrics["open_loop_poles"] = [[float(z.real), float(z.imag)] for z in gf.poles()]
-    for fig, g, kb, paper_kb in (("fig3_8", gf, metrics["breakaway_Kp"], PAPER["breakaway_Kp"]),
-                                 ("fig4_4", gy, metrics["position_breakaway_Kp"], None)):
+def _root_locus_figures(out: Path, p: ChoLinearParameters, metrics: dict) -> None:
+    """Figs. 3.8/4.4: root loci with the breakaway gains and the zeros on the load poles."""
+    for fig, g, kb, paper_kb in (("fig3_8", g_fu(p), metrics["breakaway_Kp"], PAPER["breakaway_Kp"]),
+                                 ("fig4_4", g_yu(p), metrics["position_breakaway_Kp"], None)):
         def plot(axes, g=g, kb=kb, paper_kb=paper_kb):
             ks = np.logspace(math.log10(kb) - 3, math.log10(kb) + 3, 400)
             for lim, ax in zip((None, 300.0), axes):
@@ -297,22 +372,11 @@ def _root_loci(out: Path, p: ChoLinearParameters, metrics: dict) -> None:
              f"locus of P {'force' if fig == 'fig3_8' else 'position'} control (full, enlarged)", nrows=2)
 
 
-def _closed_loop(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict, tick) -> None:
+def _closed_loop_figure(out: Path, closed: dict[float, CosimResult], metrics: dict) -> None:
     """Fig. 3.9: P force control at the thesis's gains, with the steady-state errors marked."""
-    runs = {}
-    metrics["closed_loop"] = {}
-    for kp in KP_VALUES:
-        run = simulate(resolve_scenario("force_p_control", dict(Kp=kp, reference=CLOSED_LOOP_REFERENCE_N)), fmu_dir)
-        if run.error:
-            raise RuntimeError(run.error)
-        write_csv(run, out / "csv" / f"fig3_9_Kp{kp:g}.csv")
-        runs[kp] = run
-        metrics["closed_loop"][f"{kp:g}"] = closed_loop_metrics(p, kp, run)
-        tick()
-
     def plot(axes):
         ax = axes[0]
-        for i, (kp, run) in enumerate(runs.items()):
+        for i, (kp, run) in enumerate(closed.items()):
             line, = ax.plot(run.time, run["cylinder.F"] * 1e-3, label=f"K_p = {kp:g} V/N")
             e = metrics["closed_loop"][f"{kp:g}"]["steady_state_error"]
             x = run.time[-1] * (0.55 + 0.15 * i)          # one arrow per gain, side by side
@@ -330,41 +394,19 @@ def _closed_loop(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict, tick
          "steady-state errors marked")
 
 
-def _comparison(out: Path, fmu_dir, p: ChoLinearParameters, metrics: dict) -> None:
-    """Position control for comparison: the PID run, the highest P bandwidths, the PID pole placement."""
-    pos = simulate(resolve_scenario("position_pid", {}), fmu_dir)
-    write_csv(pos, out / "csv" / "position_pid.csv")
-    bw = {}
-    for limit in OVERSHOOT_LIMITS_PCT:
-        (bf, kf), (bp, kpos) = max_bandwidth(g_fu(p), limit), max_bandwidth(g_yu(p), limit)
-        bw[f"{limit:g}"] = {"force": bf, "force_Kp": kf, "position": bp, "position_Kp": kpos,
-                            "force_steady_state_error": float(1 / (1 + kf * control.dcgain(g_fu(p))))}
-    metrics["p_control_max_bandwidth_hz"] = bw
-    metrics["pid_pole_placement"] = pid_analysis(p)
-    metrics["parameters"] = {k: getattr(p, k) for k in p.__dataclass_fields__}
-
-
+# --- the pipeline: runs -> metrics -> figures -> report ------------------------------------------------------
 def reproduce(out: Path, fmu_dir: Path | None = None, show_progress: bool = True) -> dict:
-    """Every figure and number of the thesis that the FMUs and the linear model can give; writes the PNGs,
-    the CSVs, ``metrics.json`` and ``report.md`` into ``out``."""
+    """Every figure and number of the thesis that the FMUs and the linear model can give: :func:`run_all`,
+    :func:`compute_metrics`, :func:`write_figures`, :func:`report`; writes the PNGs, the CSVs,
+    ``metrics.json`` and ``report.md`` into ``out`` and returns the metrics."""
     out = Path(out)
     (out / "csv").mkdir(parents=True, exist_ok=True)
     tick = _Ticker(show_progress, 8 + len(KP_VALUES))
     p = linear_model()
-    metrics: dict = {}
-    _open_loop_steps(out, fmu_dir, p, metrics)
+    runs = run_all(out, fmu_dir, tick)
+    metrics = compute_metrics(p, runs)
     tick()
-    _experiment_set(fmu_dir, metrics)
-    tick()
-    _tracking(out, fmu_dir, p)
-    tick()
-    _bode(out, fmu_dir, p, metrics)
-    tick(2)
-    _root_loci(out, p, metrics)
-    tick()
-    _closed_loop(out, fmu_dir, p, metrics, tick)
-    _comparison(out, fmu_dir, p, metrics)
-    tick()
+    write_figures(out, p, runs, metrics)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text(report(metrics))
     tick(tick.total - tick.done)

@@ -52,6 +52,15 @@ def test_a_bad_derived_hook_refuses_the_run_before_it_starts(tmp_path):
         simulate(resolved, tmp_path)
 
 
+def test_a_study_with_a_bad_hook_is_refused_before_any_run(tmp_path, monkeypatch):
+    from scenarios import catalogue
+    from scenarios.tools.sweep import check_points
+
+    monkeypatch.setattr(catalogue, "load_scenario", lambda name: _with_hook("metrics", "no_such_pkg:metrics"))
+    with pytest.raises(ScenarioError, match=r"\[hooks\] metrics = 'no_such_pkg:metrics': cannot import"):
+        check_points("force_step", [{"amplitude": 1.0}], tmp_path)
+
+
 def test_the_velocity_loop_names_its_hooks_and_the_others_none():
     for name in ("force_step", "force_p_control", "position_pid", "velocity_open_loop"):
         assert load_scenario(name).hooks == {}
