@@ -1,7 +1,7 @@
 """Python API: run a scenario, write its CSV, metadata and plot.
 
 >>> from scenarios import run
->>> result = run("force_step", Kp=2.7e-3)          # doctest: +SKIP
+>>> result = run("force_p_control", Kp=2.7e-3)     # doctest: +SKIP
 >>> result["cylinder.F"][-1]                         # doctest: +SKIP
 """
 from __future__ import annotations
