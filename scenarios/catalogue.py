@@ -23,6 +23,13 @@ A scenario is ``scenarios/experiments/<name>.toml``::
     time = 0.0
     initial = 0.0
     final = "$amplitude"
+    [hooks]                           # optional: what the engine cannot know ("package.module:function")
+    derived = "scenarios.papers.kim_hooks:derived"   # (resolved, result) -> result with extra columns
+    metrics = "scenarios.papers.kim_hooks:metrics"   # (resolved, result, generic) -> the sweep's metrics
+    plot = "scenarios.papers.kim_hooks:plot"         # (ax, column, result, scale) -> None, per PNG panel
+
+Hooks are checked for their form here and imported when first used (:mod:`scenarios.hooks`, which
+documents each signature); a scenario without them gets the generic metrics and the plain plot.
 
 ``--set`` accepts a named parameter, ``stop_time``, ``step_size``,
 ``output_interval``, ``coupling``, ``<instance>.step`` or any FMU parameter as
@@ -38,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .hooks import parse_hooks
 from .model import Experiment, Scenario, ScenarioError, ScenarioParameter, Signal
 from .signals import resolve
 from .ssp import read_ssd
@@ -134,7 +142,8 @@ def _parse_scenario(name: str, path: Path) -> Scenario:
     )
     if not exp.order and circuit is not None:
         exp.order = circuit.order()
-    scenario = Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path))
+    scenario = Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path),
+                        hooks=parse_hooks(raw.get("hooks"), str(path)))
     if circuit is not None:
         _check_driven(scenario, circuit)
         scenario.ports = circuit.port_of()

@@ -4,7 +4,7 @@
   and connections, read from and written to ``SystemStructure.ssd``;
 * :class:`Experiment` -- stop time, communication steps, ordering, input
   signals, recorded outputs and the scenario's named, settable parameters;
-* :class:`Scenario` -- both, with a name and a one-line description.
+* :class:`Scenario` -- both, with a name, a one-line description and the scenario's hooks.
 """
 from __future__ import annotations
 
@@ -89,3 +89,6 @@ class Scenario:
     source: str = ""              #: file the scenario was read from
     #: ``{(src, dst): "a.P -> b.Q"}``: the circuit's port connection behind each variable connection
     ports: dict = field(default_factory=dict)
+    #: ``[hooks]`` of the experiment file: key (derived, metrics, plot) -> "package.module:function"
+    #: (:mod:`scenarios.hooks`; imported when first used)
+    hooks: dict[str, str] = field(default_factory=dict)
