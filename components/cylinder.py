@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 from .hydraulics import ATMOSPHERE
-from .integrators import exponential_euler_step, substeps
+from .integrators import exponential_euler_step, serial_blas_begin, serial_blas_end, substeps
 from .interfaces import FlowPort, TranslationalLoadPort
 from .parameters import ParamSpec, ParameterError, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
@@ -226,9 +226,13 @@ class DoubleActingCylinder:
         z = np.empty(5)
         z[:4] = x
         z[4] = 0.0
-        for _ in range(n):
-            f, j = self.rhs(z[:4], z[4], qa, qb, load)
-            z = exponential_euler_step(f, j, z, dt)
+        blas = serial_blas_begin()            # a 6x6 exponential: OpenBLAS's threads only slow it down
+        try:
+            for _ in range(n):
+                f, j = self.rhs(z[:4], z[4], qa, qb, load)
+                z = exponential_euler_step(f, j, z, dt)
+        finally:
+            serial_blas_end(blas)
         return z[:4].copy()
 
     def pressure_rates(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):

@@ -10,11 +10,56 @@
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
 from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
+
+
+def _openblas_thread_setters() -> list:
+    """``openblas_set_num_threads_local`` of every OpenBLAS loaded in this process (numpy's and scipy's
+    bundled copies; OpenBLAS 0.3.27 and later), found among the mapped libraries (Linux); [] elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return []
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split(None, 5)[5].strip() for line in fh
+                            if len(line.split(None, 5)) == 6 and "openblas" in line.rsplit("/", 1)[-1]})
+    except OSError:
+        return []
+    setters = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LOCAL)
+            fn = lib.openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        setters.append(fn)
+    return setters
+
+
+_BLAS_SETTERS = _openblas_thread_setters()
+
+
+def serial_blas_begin() -> list[int]:
+    """OpenBLAS single-threaded in the calling thread from now (the setting is per thread: the host's other
+    threads are untouched); returns what :func:`serial_blas_end` restores.
+
+    The cylinder's exponential of a 6x6 matrix goes through LAPACK; OpenBLAS hands even that to its thread
+    pool, and on a loaded 2-core machine a 20 us exponential then takes 1-10 ms (docs/performance.md).  The
+    result is the same: a 6x6 problem is computed alike on one thread."""
+    return [fn(1) for fn in _BLAS_SETTERS]
+
+
+def serial_blas_end(before: list[int]) -> None:
+    """Give the calling thread back the OpenBLAS threads it had before :func:`serial_blas_begin`."""
+    for fn, n in zip(_BLAS_SETTERS, before):
+        fn(n)
 
 
 def exponential_euler_step(f: np.ndarray, jac: np.ndarray, x: np.ndarray, h: float) -> np.ndarray:
