@@ -36,6 +36,7 @@ from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
 from .instances import POOL, FMUFile, Instance
 from .model import Experiment, ScenarioError, SystemStructure
 from .signals import make_signal, make_signal_rate
+from .steploop import CompiledSteps, FailedCall, macro_steps_function
 
 #: input variables that carry interface Jacobians (slopes and rates); dropped by coupling="zoh"
 JACOBIAN_INPUTS = frozenset({"dQA_dpA", "dQB_dpB", "dQA_dt", "dQB_dt", "dQ_dp", "dQ_dt", "t_Q", "t_F", "k_load", "b_load", "dF_dt",
@@ -345,7 +346,29 @@ class Master:
             data[0, 0], data[0, 1:] = t0, [vals[s] for s in rec_slots]
             row = 1
             next_report = 0.0
-            for n in range(n_steps):
+            compiled = macro_steps_function()
+            if compiled is not None:
+                # the compiled loop, a stretch of steps per call (whole rows: a stop lands on a row's time)
+                loop = CompiledSteps(compiled, self, vals, rec_slots, grid)
+                stretch = every * max(1, min(256, n_steps // 100) // every)
+                n = 0
+                while n < n_steps:
+                    if stop is not None and stop.pressed:
+                        self._where[1] = grid[n]
+                        raise _Stopped
+                    n1 = min(n_steps, n + stretch)
+                    try:
+                        row = loop.run(n, n1, data, row, every)
+                    except FailedCall as fail:
+                        row = fail.row
+                        self._where[0], self._where[1] = fail.instance.name, grid[fail.step]
+                        raise FMICallException(fail.instance.function_names[fail.call], fail.status) from None
+                    n = n1
+                    if progress is not None and n / n_steps >= next_report:
+                        progress(n / n_steps)
+                        while next_report <= n / n_steps:
+                            next_report += 0.01
+            for n in range(n_steps if compiled is None else 0):
                 if stop is not None and stop.pressed:
                     self._where[1] = grid[n]       # stopped where step n would start: the last row's time
                     raise _Stopped

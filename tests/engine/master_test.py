@@ -140,3 +140,38 @@ def test_run_to_files_writes_csv_and_png(fmu_dir, tmp_path):
     r = run_to_files("velocity_open_loop", tmp_path, dict(stop_time=0.05), fmu_dir, show_progress=False)
     assert r.ok
     assert (tmp_path / "velocity_open_loop.csv").exists() and (tmp_path / "velocity_open_loop.png").exists()
+
+
+@pytest.mark.parametrize("name, stop", [("velocity_step", 0.02), ("force_step", 0.01), ("position_pid", 0.01)])
+def test_compiled_loop_gives_the_python_loops_results_to_the_bit(fmu_dir, monkeypatch, name, stop):
+    """scenarios/native/step_loop.c makes the Python loop's calls in the same order with the same arithmetic:
+    every recorded value is the same float (multi-rate controllers, signals and Jacobi groups included)."""
+    from scenarios.steploop import ENV, macro_steps_function
+
+    if macro_steps_function() is None:
+        pytest.skip("no C compiler: the master runs its Python loop only")
+    rs = resolve_scenario(name, dict(stop_time=stop))
+    compiled = simulate(rs, fmu_dir)
+    monkeypatch.setenv(ENV, "python")
+    assert macro_steps_function() is None
+    plain = simulate(rs, fmu_dir)
+    assert compiled.ok and plain.ok
+    assert compiled.signals.dtype == plain.signals.dtype and compiled.signals.size == plain.signals.size
+    for column in plain.signals.dtype.names:
+        assert np.array_equal(compiled[column], plain[column]), column
+
+
+def test_compiled_loop_fails_where_the_python_loop_does(fmu_dir, monkeypatch):
+    """The same NaN input as above: the same instance, time, message and rows from both loops."""
+    from scenarios.steploop import ENV
+
+    rs = resolve_scenario("force_step", dict(stop_time=0.02))
+    rs.experiment.inputs["valve.v_i"] = Signal("table", {"times": [0.0, 0.005, 0.005, 1.0],
+                                                         "values": [5.0, 5.0, float("nan"), float("nan")]})
+    compiled = simulate(rs, fmu_dir)
+    monkeypatch.setenv(ENV, "python")
+    plain = simulate(rs, fmu_dir)
+    assert (compiled.error, compiled.failed_at, compiled.failed_instance) == \
+           (plain.error, plain.failed_at, plain.failed_instance)
+    assert compiled.signals.size == plain.signals.size
+    assert np.array_equal(compiled["cylinder.F"], plain["cylinder.F"])
