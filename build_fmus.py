@@ -214,7 +214,11 @@ def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tu
 
     root = ET.fromstring(model_description)
     kinds: dict[int, int] = {}
+    names: dict[int, tuple[str, str]] = {}     # value reference -> (name, unit), for the guard's messages
     for var in root.iter("ScalarVariable" if fmi == 2 else "Float64"):
+        real = var.find("Real") if fmi == 2 else var
+        names[int(var.get("valueReference"))] = (var.get("name", ""), (real.get("unit", "") if real is not None
+                                                                       else ""))
         causality = var.get("causality", "local")
         tunable = causality == "parameter" and var.get("variability") == "tunable"   # settable like an input
         kinds[int(var.get("valueReference"))] = GUARD_KINDS["input"] if tunable else GUARD_KINDS.get(causality, 5)
@@ -225,7 +229,10 @@ def guard_header(model_description: bytes, pythonfmu_lib: bytes, fmi: int) -> tu
     if kinds and max(kinds) > 100_000:
         raise GuardBuildError(f"value reference {max(kinds)} is too large for the guard's variable table")
     table = [kinds.get(vr, 0) for vr in range(max(kinds) + 1)] if kinds else [0]
+    labels = [names.get(vr, ("", "")) for vr in range(len(table))]
     body = (f'#define HS_VAR_KINDS {{{", ".join(map(str, table))}}}\n'
+            f'#define HS_VAR_NAMES {{{", ".join(c_string(n) for n, _ in labels)}}}\n'
+            f'#define HS_VAR_UNITS {{{", ".join(c_string(u) for _, u in labels)}}}\n'
             f'#define HS_BUILD_LIBPYTHON {c_string(build_libpython())}\n')
     source = GUARD3_SOURCE if fmi == 3 else GUARD_SOURCE
     digest = hashlib.sha256()

@@ -323,7 +323,8 @@ class HydroSlave(_RuntimeSlave):
             if not (math.isfinite(step_size) and step_size > 0.0):
                 self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
             self.fmu_time = current_time
-            self._check_finite(self.INPUTS, "input")
+            if not self.guarded:     # the guard checks the inputs in C before it forwards a step
+                self._check_finite(self.INPUTS, "input")
             try:
                 if self.NUMPY_PHYSICS:
                     with np.errstate(all="raise"):
@@ -351,6 +352,8 @@ class HydroSlave(_RuntimeSlave):
                                       else v.name for v in self.vars.values()]
         return names
 
+    # every variable is a plain instance attribute (set in __init__): read and written in the instance's
+    # dict by C-level map/zip, no Python loop per value
     def get_real(self, vrs):
         if self._in_init and self._init_outputs_stale:
             self._initial_outputs()

@@ -308,9 +308,11 @@ fmi2Status fmi2Reset(fmi2Component c) {
         if (fresh == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2Reset: a new instance could not be made (is the extraction folder gone?)"); return fmi2Error; }
         G->inner = fresh;
         G->b.state = ST_INSTANTIATED;
+        G->b.inputs_known = 0;
         return fmi2OK;
     }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
+    G->b.inputs_known = 0;
     return FINISH("fmi2Reset", p_fmi2Reset(G->inner));
 }
 
@@ -329,7 +331,14 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!check_real_vrs(&G->b, vr, nvr, 1, "fmi2SetReal")) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     if (value == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2SetReal: the value array is NULL"); return fmi2Error; }
-    return FINISH("fmi2SetReal", p_fmi2SetReal(G->inner, vr, nvr, value));
+    unsigned int cvr[N_VARS];
+    double cval[N_VARS];
+    long m = inputs_changed(&G->b, vr, nvr, value, cvr, cval);
+    if (m == 0) return fmi2OK;                       /* the FMU holds these values already */
+    if (m > 0) { vr = cvr; value = cval; nvr = (size_t)m; }
+    fmi2Status s = FINISH("fmi2SetReal", p_fmi2SetReal(G->inner, vr, nvr, value));
+    if (s <= fmi2Warning) inputs_took(&G->b, vr, nvr, value);
+    return s;
 }
 
 #define TYPED_GET(fn, T, type)                                                                 \
@@ -385,6 +394,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SetFMUstate: not a state of this FMU (or freed)"); return fmi2Error; }
     HState *h = (HState *)s;
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
+    G->b.inputs_known = 0;
     return FINISH("fmi2SetFMUstate", p_fmi2SetFMUstate(G->inner, h->inner));
 }
 
@@ -499,6 +509,15 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     ROUTE(fmi2DoStep, (c, t, h, noSetPrior));
     BEGIN("fmi2DoStep", MASK_DO_STEP)
+    if (!G->b.inputs_known) {   /* after an instantiation, reset or restore: what the FMU holds now */
+        size_t n;
+        const unsigned int *vrs = input_vrs(&n);
+        double held[N_VARS];
+        if (n > 0 && FINISH("fmi2DoStep", p_fmi2GetReal(G->inner, vrs, n, held)) > fmi2Warning) return fmi2Error;
+        for (size_t i = 0; i < n; i++) G->b.input[vrs[i]] = held[i];
+        G->b.inputs_known = 1;
+    }
+    if (!inputs_finite(&G->b, G->iname, t)) { G->b.busy = 1; return (fmi2Status)finish(&G->b, HS_ERROR, "fmi2DoStep"); }
     return FINISH("fmi2DoStep", p_fmi2DoStep(G->inner, t, h, noSetPrior));
 }
 

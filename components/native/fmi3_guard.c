@@ -320,9 +320,11 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
         if (fresh == NULL) { G->b.say(&G->b, HS_ERROR, "fmi3Reset: a new instance could not be made (is the extraction folder gone?)"); return fmi3Error; }
         G->inner = fresh;
         G->b.state = ST_INSTANTIATED;
+        G->b.inputs_known = 0;
         return fmi3OK;
     }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
+    G->b.inputs_known = 0;
     return FINISH("fmi3Reset", p_fmi3Reset(G->inner));
 }
 
@@ -352,7 +354,14 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (!scalar_counts(G, nValueReferences, nValues, "fmi3SetFloat64")) return fmi3Error;
     if (nValueReferences == 0) return fmi3OK;
     NEED(values, "fmi3SetFloat64", "values")
-    return FINISH("fmi3SetFloat64", p_fmi3SetFloat64(G->inner, valueReferences, nValueReferences, values, nValues));
+    unsigned int cvr[N_VARS];
+    double cval[N_VARS];
+    long m = inputs_changed(&G->b, valueReferences, nValueReferences, values, cvr, cval);
+    if (m == 0) return fmi3OK;                       /* the FMU holds these values already */
+    if (m > 0) { valueReferences = cvr; values = cval; nValueReferences = nValues = (size_t)m; }
+    fmi3Status s = FINISH("fmi3SetFloat64", p_fmi3SetFloat64(G->inner, valueReferences, nValueReferences, values, nValues));
+    if (s <= fmi3Warning) inputs_took(&G->b, valueReferences, nValueReferences, values);
+    return s;
 }
 
 /* typed access of a type this FMU has no variable of: nothing to do for an empty list, else refused */
@@ -452,6 +461,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SetFMUState: not a state of this FMU (or freed)"); return fmi3Error; }
     HState *h = (HState *)FMUState;
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
+    G->b.inputs_known = 0;
     return FINISH("fmi3SetFMUState", p_fmi3SetFMUState(G->inner, h->inner));
 }
 
@@ -546,6 +556,20 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     NEED(terminateSimulation, "fmi3DoStep", "terminateSimulation")
     NEED(earlyReturn, "fmi3DoStep", "earlyReturn")
     NEED(lastSuccessfulTime, "fmi3DoStep", "lastSuccessfulTime")
+    if (!G->b.inputs_known) {   /* after an instantiation, reset or restore: what the FMU holds now */
+        size_t n;
+        const unsigned int *vrs = input_vrs(&n);
+        double held[N_VARS];
+        if (n > 0 && FINISH("fmi3DoStep", p_fmi3GetFloat64(G->inner, vrs, n, held, n)) > fmi3Warning) return fmi3Error;
+        for (size_t i = 0; i < n; i++) G->b.input[vrs[i]] = held[i];
+        G->b.inputs_known = 1;
+    }
+    if (!inputs_finite(&G->b, G->iname, currentCommunicationPoint)) {
+        G->b.busy = 1;
+        *lastSuccessfulTime = currentCommunicationPoint;
+        *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;
+        return (fmi3Status)finish(&G->b, HS_ERROR, "fmi3DoStep");
+    }
     return FINISH("fmi3DoStep", p_fmi3DoStep(G->inner, currentCommunicationPoint, communicationStepSize,
                                             noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
                                             earlyReturn, lastSuccessfulTime));

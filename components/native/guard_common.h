@@ -19,6 +19,7 @@
 #define HYDROSERVO_GUARD_COMMON_H
 
 #include <dlfcn.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -76,6 +77,15 @@ static const char *state_name(int s) {
     }
 }
 
+/* ---- the FMU's variables (HS_VAR_KINDS from build_fmus.py: one entry per value reference) ----------- */
+enum { VK_NONE = 0, VK_PARAMETER = 1, VK_INPUT = 2, VK_OUTPUT = 3, VK_INDEPENDENT = 4, VK_LOCAL = 5 };
+static const unsigned char VAR_KINDS[] = HS_VAR_KINDS;
+#define N_VARS (sizeof(VAR_KINDS) / sizeof(VAR_KINDS[0]))
+/* each variable's name and unit by value reference (HS_VAR_NAMES, HS_VAR_UNITS), for the guard's messages */
+static const char *const VAR_NAMES[] = HS_VAR_NAMES;
+static const char *const VAR_UNITS[] = HS_VAR_UNITS;
+
+
 /* ---- what both guards' instance records start with ------------------------------------------------- */
 typedef struct GuardBase {
     int state;            /* one ST_ bit */
@@ -83,6 +93,11 @@ typedef struct GuardBase {
     int error_logged;     /* the FMU logged an error during the current call */
     int host_logging;     /* the host's loggingOn: pythonfmu(3) always logs to us, we filter */
     void (*say)(struct GuardBase *, int status, const char *msg);   /* to the host's logger, if any */
+    /* the inputs as the FMU's Python holds them (``inputs_known``; read from it at the first step after an
+       instantiation, reset or state restore, then kept by every set): checked for finite values at each step
+       here, and a set of values it already holds is not forwarded */
+    int inputs_known;
+    double input[N_VARS];
 } GuardBase;
 
 static void sayf(GuardBase *b, int status, const char *fmt, const char *a, const char *c) {
@@ -121,11 +136,6 @@ static int finish(GuardBase *b, int s, const char *fn) {
 }
 /* forward ``call`` to pythonfmu(3) with the instance marked busy; the status as ``finish`` maps it */
 #define FORWARDED(b, fn, call) ((b)->busy = 1, finish((b), (int)(call), (fn)))
-
-/* ---- the FMU's variables (HS_VAR_KINDS from build_fmus.py: one entry per value reference) ----------- */
-enum { VK_NONE = 0, VK_PARAMETER = 1, VK_INPUT = 2, VK_OUTPUT = 3, VK_INDEPENDENT = 4, VK_LOCAL = 5 };
-static const unsigned char VAR_KINDS[] = HS_VAR_KINDS;
-#define N_VARS (sizeof(VAR_KINDS) / sizeof(VAR_KINDS[0]))
 
 static int var_settable(int kind, int state) {
     if (kind == VK_PARAMETER) return (state & (ST_INSTANTIATED | ST_INIT)) != 0;   /* fixed parameters */
@@ -458,6 +468,64 @@ static void base_attach(GuardBase *b, int loggingOn, void (*say)(GuardBase *, in
     b->error_logged = 0;
     b->busy = 0;
     b->say = say;
+    b->inputs_known = 0;
+}
+
+/* ---- the inputs: finite-value check at each step, no Python work for a value that did not change ----- */
+static unsigned int g_input_vrs[N_VARS];
+static size_t g_n_inputs = 0;
+static pthread_once_t g_inputs_once = PTHREAD_ONCE_INIT;
+static void find_inputs(void) {
+    for (size_t r = 0; r < N_VARS; r++)
+        if (VAR_KINDS[r] == VK_INPUT) g_input_vrs[g_n_inputs++] = (unsigned int)r;
+}
+/* the value references of the FMU's inputs (``*n`` of them) */
+static const unsigned int *input_vrs(size_t *n) {
+    pthread_once(&g_inputs_once, find_inputs);
+    *n = g_n_inputs;
+    return g_input_vrs;
+}
+
+/* after a set that the FMU took: the values it now holds */
+static void inputs_took(GuardBase *b, const unsigned int vr[], size_t nvr, const double value[]) {
+    if (!b->inputs_known) return;
+    for (size_t i = 0; i < nvr; i++)
+        if (VAR_KINDS[vr[i]] == VK_INPUT) b->input[vr[i]] = value[i];
+}
+
+/* the values of a set in step mode that differ (bit for bit) from what the FMU holds, into ``cvr``/``cval``
+   (room for N_VARS); their number, or -1 if they cannot be told (inputs not known, too many references) */
+static long inputs_changed(GuardBase *b, const unsigned int vr[], size_t nvr, const double value[],
+                           unsigned int cvr[], double cval[]) {
+    if (!b->inputs_known || b->state != ST_STEP || nvr > N_VARS) return -1;
+    long m = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (memcmp(&b->input[vr[i]], &value[i], sizeof(double)) == 0) continue;
+        cvr[m] = vr[i];
+        cval[m++] = value[i];
+    }
+    return m;
+}
+
+/* 1 if every input is finite; else log "<instance>: input <name> = <value> <unit> at t = <t> s is not finite"
+   (the adapters' own words, base.py) for the first that is not, and 0 */
+static int inputs_finite(GuardBase *b, const char *instance, double t) {
+    size_t n;
+    const unsigned int *vrs = input_vrs(&n);
+    for (size_t i = 0; i < n; i++) {
+        double v = b->input[vrs[i]];
+        if (isfinite(v)) continue;
+        const char *name = VAR_NAMES[vrs[i]], *unit = VAR_UNITS[vrs[i]];
+        size_t size = strlen(instance ? instance : "") + strlen(name) + strlen(unit) + 96;
+        char *msg = (char *)malloc(size);
+        if (!msg) return 0;
+        snprintf(msg, size, "%s: input %s = %s %s at t = %.9g s is not finite", instance ? instance : "", name,
+                 isnan(v) ? "nan" : v > 0 ? "inf" : "-inf", unit, t);
+        b->say(b, HS_ERROR, msg);
+        free(msg);
+        return 0;
+    }
+    return 1;
 }
 
 static int same(const char *a, const char *b) { return strcmp(a ? a : "", b ? b : "") == 0; }
