@@ -153,7 +153,10 @@ class Instance:
 
     def bind(self) -> None:
         """Bind ``c_set``, ``c_get`` and ``c_step``: FMPy's typed C functions, called directly (the master
-        checks the status), with the FMI 2.0 argument lists for both editions."""
+        checks the status), with the FMI 2.0 argument lists for both editions.  Once per instance: a kept
+        instance keeps its functions (the library and the component handle stay the same across resets)."""
+        if self.__dict__.get("c_step") is not None:
+            return
         f = self.slave._functions
         if not self.fmi3:
             self.c_set = _holding_the_gil(f["fmi2SetReal"])

@@ -112,6 +112,11 @@ def start_values(resources: str | None) -> dict[str, float]:
 _STEP_OK = Fmi3StepResult() if FMI_VERSION == 3 else True
 
 
+#: adapter class -> its pythonfmu variable table (value reference -> variable), made by its first instance:
+#: registering 30-40 variables was a third of the cost of an instantiation or reset
+_VARIABLES: dict[type, dict] = {}
+
+
 class HydroSlave(_RuntimeSlave):
     """Common behaviour of the project's FMUs (not an FMU itself)."""
 
@@ -139,6 +144,31 @@ class HydroSlave(_RuntimeSlave):
             self._fmi3_setup(from_host="logger" in kwargs)
         defaults = self.default_values()
         defaults.update({k: v for k, v in start_values(self.resources).items() if k in defaults})
+        shared = _VARIABLES.get(type(self))
+        if shared is not None and list(self.vars) == list(shared)[:len(self.vars)]:
+            # the variable table is the same for every instance of a class: the first instance's (an instance
+            # reads and writes its own attributes by name, never through a variable's getter or setter)
+            for spec in self.PARAMETERS:
+                setattr(self, spec.name, defaults[spec.name])
+            for var in (*self.INPUTS, *self.OUTPUTS):
+                setattr(self, var.name, var.start)
+            self.vars = shared
+        else:
+            self._register_variables(defaults)
+            _VARIABLES[type(self)] = self.vars
+        self.physics = None
+        #: between enterInitializationMode and exitInitializationMode: the physics, if any, is provisional
+        self._in_init = False
+        #: in initialisation mode, a parameter or input was set since the outputs were last computed
+        self._init_outputs_stale = True
+        self._quiet = False
+        # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
+        # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
+        self.guarded = GUARDED
+
+    def _register_variables(self, defaults: dict[str, float]) -> None:
+        """Register the parameters, inputs and outputs with pythonfmu (the first instance of a class; later
+        ones share its table, :data:`_VARIABLES`)."""
         for spec in self.PARAMETERS:
             setattr(self, spec.name, defaults[spec.name])
             self.register_variable(_RealVariable(spec.name, causality=Causality.parameter,
@@ -153,15 +183,6 @@ class HydroSlave(_RuntimeSlave):
             self.register_variable(_RealVariable(var.name, causality=Causality.output,
                                                  variability=Variability.continuous,
                                                  initial=Initial.calculated, description=var.description))
-        self.physics = None
-        #: between enterInitializationMode and exitInitializationMode: the physics, if any, is provisional
-        self._in_init = False
-        #: in initialisation mode, a parameter or input was set since the outputs were last computed
-        self._init_outputs_stale = True
-        self._quiet = False
-        # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
-        # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
-        self.guarded = GUARDED
 
     def _fmi3_setup(self, from_host: bool) -> None:
         """FMI 3.0 only: the independent variable ``time`` (value reference 0, the FMU's clock), and the
@@ -372,7 +393,7 @@ class HydroSlave(_RuntimeSlave):
 
     # --- FMU state -------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:
-        state = {var.name: var.getter() for var in self.vars.values()}
+        state = {var.name: getattr(self, name) for var, name in zip(self.vars.values(), self._names())}
         state["__time__"] = self.fmu_time
         # before exitInitializationMode there is no physics state yet (None): the parameters and inputs
         # of the state are what the exit builds it from
@@ -390,10 +411,11 @@ class HydroSlave(_RuntimeSlave):
             if not isinstance(state, dict) or not set(by_name) <= set(state) or "__internal__" not in state:
                 self.fail(f"{self.instance_name}: the FMU state to restore is not a state of this "
                           f"{type(self).__name__} FMU")
-            for name, value in state.items():
-                var = by_name.get(name)
-                if var is not None and var.setter is not None:
-                    var.setter(value)
+            independent = getattr(Causality, "independent", None)
+            for var, attr in zip(self.vars.values(), self._names()):
+                # the independent variable (FMI 3.0) is the clock, restored from __time__ below
+                if var.setter is not None and (independent is None or var.causality != independent):
+                    setattr(self, attr, state[var.name])
             self.fmu_time = state.get("__time__", self.fmu_time)
             internal = state["__internal__"]
             self._init_outputs_stale = True
