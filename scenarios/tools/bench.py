@@ -9,7 +9,9 @@ For each reference scenario, in the same process:
   RK4 needs h*|lambda| < 2.78) at the largest stable step, stated;
 * ``ratio`` = cosim_s / monolithic_s and ``rtf`` = simulated s per wall s.
 
-Each timing is the best of ``repeat`` runs.
+Each timing is the best of ``repeat`` runs.  The whole bench (no names) then prints the fixed cost of a short
+run, the side-by-side run of the same exported .ssp in our master, libcosim and Ecos (optional imports:
+"not installed" when missing), and each target of issue 23 with its measured figure.
 """
 from __future__ import annotations
 
@@ -128,10 +130,43 @@ def fixed_cost(fmu_dir: Path | None = None, repeat: int = 20) -> list[str]:
         env = dict(os.environ, HYDROSERVO_INSTANCE_POOL=guard_pool) if guard_pool else dict(os.environ)
         out = subprocess.run([sys.executable, "-c", FIXED_COST_SCRIPT, keep, str(fmu_dir or ""), str(repeat)],
                              capture_output=True, text=True, env=env, check=True)
-        lines.append(f"fixed_cost_{label}: ms_per_20_step_run={1e3 * float(out.stdout.split()[-1]):.1f}")
+        ms = 1e3 * float(out.stdout.split()[-1])
+        FIXED_COST_MS[label] = ms
+        lines.append(f"fixed_cost_{label}: ms_per_20_step_run={ms:.1f}")
     for line in lines:
         print(line, flush=True)
     return lines
+
+
+#: the last :func:`fixed_cost` figures, ms per 20-step run by set-up
+FIXED_COST_MS: dict[str, float] = {}
+#: the last :func:`peers` figures: scenario -> fastest peer's time / ours
+PEER_FACTORS: dict[str, float] = {}
+
+
+def targets(lines: list[BenchLine]) -> list[str]:
+    """Issue 23's targets, each with the figure this bench measured (``met`` or ``not met``)."""
+    by_name = {b.name: b for b in lines}
+    out = []
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "not met"
+
+    for name, bound in (("velocity_step", 1.3), ("force_step", 0.5)):
+        if name in by_name:
+            r = by_name[name].ratio
+            out.append(f"target {name} ratio <= {bound:g}: {r:.2f} {verdict(r <= bound)}")
+    for name, factor in PEER_FACTORS.items():
+        out.append(f"target {name} same .ssp, fastest peer / ours >= 3: {factor:.2f} {verdict(factor >= 3.0)}")
+    if "reset_kept_instances" in FIXED_COST_MS:
+        ms = FIXED_COST_MS["reset_kept_instances"]
+        out.append(f"target fixed cost of a 20-step velocity_step run (instances kept) <= 3 ms: {ms:.1f} ms "
+                   f"{verdict(ms <= 3.0)}")
+    out.append("target 200 short runs on 2 workers >= 2x the rate before issue 23: `bench --sweep 200` prints the "
+               "rate; the rate before is measured against the code before (docs/performance.md)")
+    for line in out:
+        print(line, flush=True)
+    return out
 
 
 def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: int = 3) -> list[BenchLine]:
@@ -142,6 +177,8 @@ def main(names: list[str] | None = None, fmu_dir: Path | None = None, repeat: in
         lines.append(line)
     if not names:
         fixed_cost(fmu_dir)
+        peers(fmu_dir, repeat)
+        targets(lines)
     return lines
 
 
@@ -188,6 +225,106 @@ def bench_sweep(runs: int = 200, fmu_dir: Path | None = None, workers: tuple[int
     if 1 in rates and len(rates) > 1:
         top = max(workers)
         lines.append(f"sweep_speedup_{top}_vs_1_workers: {rates[top] / rates[1]:.2f}")
+    for line in lines:
+        print(line, flush=True)
+    return lines
+
+
+#: the peers' runs (issue 23's table): scenario, simulated time [s]
+PEER_RUNS = {"velocity_step": 1.0, "force_step": 0.4}
+
+
+def _ours_on_export(resolved, fmu_dir: Path | None) -> float:
+    """Our master on the exported system (a SignalSource FMU per input signal), every FMU in one Jacobi group at
+    the plant step, as the peers step the .ssp: the run's wall time (initialisation and steps, as theirs)."""
+    from ..master import Master
+    from ..model import Experiment
+    from ..run import DEFAULT_FMU_DIR
+    from .interop import exported_structure
+
+    e = resolved.experiment
+    structure = exported_structure(resolved)
+    exp = Experiment(stop_time=e.stop_time, step_size=e.step_size, start_time=e.start_time,
+                     order=[[c.name for c in structure.components]], outputs=list(e.headline))
+    r = Master(structure, exp, Path(fmu_dir or DEFAULT_FMU_DIR), coupling=resolved.coupling).run()
+    if r.error:
+        raise RuntimeError(r.error)
+    return r.wall_time
+
+
+def _libcosim_time(ssp: Path, step_size: float, stop_time: float) -> float:
+    """libcosim (libcosimpy) on the exported .ssp: the wall time of ``simulate_until`` (initialisation and steps;
+    loading the FMUs not counted)."""
+    import tempfile
+    import zipfile
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)       # its debug log is one line per FMI call
+    with tempfile.TemporaryDirectory() as tmp:
+        with zipfile.ZipFile(ssp) as z:
+            z.extractall(tmp)
+        h_ns = int(round(step_size * 1e9))
+        ex = CosimExecution.from_ssp_file(str(Path(tmp)), step_size=h_ns)
+        t0 = time.perf_counter()
+        if not ex.simulate_until(int(round(stop_time / step_size)) * h_ns):
+            raise RuntimeError("libcosim simulation failed")
+        wall = time.perf_counter() - t0
+        del ex
+    return wall
+
+
+def _ecos_time(ssp: Path, step_size: float, stop_time: float) -> float:
+    """Ecos (``ecospy``, the C++ master of the pythonfmu authors) on the exported .ssp: the wall time of
+    ``init`` and ``step_until`` (loading the FMUs not counted)."""
+    from ecospy import EcosSimulation
+
+    with EcosSimulation(step_size=step_size, ssp_path=str(ssp)) as sim:
+        t0 = time.perf_counter()
+        sim.init()
+        sim.step_until(stop_time)
+        wall = time.perf_counter() - t0
+        sim.terminate()
+    return wall
+
+
+def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
+    """Issue 23's side-by-side table: each scenario exported as one .ssp and stepped at the plant step by our
+    master, libcosim and Ecos in this process, best of ``repeat`` each; a peer that is not installed (an
+    optional import) prints "not installed", one that fails prints why in one line."""
+    import importlib.util
+    import tempfile
+
+    from ..run import DEFAULT_FMU_DIR
+    from .interop import export_ssp
+
+    runners = {"libcosim": ("libcosimpy", _libcosim_time), "ecos": ("ecospy", _ecos_time)}
+    lines = []
+    for name, stop in PEER_RUNS.items():
+        resolved = resolve_scenario(name, {"stop_time": stop})
+        h = resolved.experiment.step_size
+        ours = min(_ours_on_export(resolved, fmu_dir) for _ in range(repeat))
+        parts = [f"ours_s={ours:.3f}"]
+        fastest = math.inf
+        with tempfile.TemporaryDirectory() as tmp:
+            ssp = export_ssp(name, Path(tmp), {"stop_time": stop}, Path(fmu_dir or DEFAULT_FMU_DIR))
+            for peer, (module, fn) in runners.items():
+                if importlib.util.find_spec(module) is None:
+                    parts.append(f"{peer}=not installed")
+                    continue
+                try:
+                    t = min(fn(ssp, h, stop) for _ in range(repeat))
+                except Exception as exc:            # a peer's own failure is reported, not fatal to the bench
+                    parts.append(f"{peer}=failed ({type(exc).__name__}: {str(exc)[:120]})")
+                    continue
+                fastest = min(fastest, t)
+                parts.append(f"{peer}_s={t:.3f} ({t / ours:.1f}x)")
+        verdict = ""
+        if fastest < math.inf:
+            PEER_FACTORS[name] = fastest / ours
+            verdict = f" fastest_peer/ours={fastest / ours:.2f} (target >= 3)"
+        lines.append(f"peers_{name}_{stop:g}s: " + " ".join(parts) + verdict)
     for line in lines:
         print(line, flush=True)
     return lines
