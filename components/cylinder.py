@@ -42,6 +42,8 @@ import math
 import numpy as np
 
 from .hydraulics import ATMOSPHERE
+from scipy.linalg import expm
+
 from .integrators import exponential_euler_step, serial_blas_begin, serial_blas_end, substeps
 from .interfaces import FlowPort, TranslationalLoadPort
 from .parameters import ParamSpec, ParameterError, ParameterSet, anyreal, nonnegative, paper_parameters, positive
@@ -216,11 +218,14 @@ class DoubleActingCylinder:
         j[3, 4] = -load.dforce_dt / m
         return f, j
 
-    def step(self, x: np.ndarray, h: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort) -> np.ndarray:
+    def step_plain(self, x: np.ndarray, h: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort
+                   ) -> np.ndarray:
         """Advance the state by ``h`` with the linearised port supplies.
 
         Exponential Rosenbrock-Euler sub-steps of at most ``max_internal_step``:
         exact while the chambers behave linearly, A-stable for the hydraulic mode.
+        The plain form, on :meth:`rhs`'s arrays: :meth:`step` computes the same on floats (the test's
+        reference, tests/physics/cylinder_test.py).
         """
         n, dt = substeps(h, self.h_max, "max_internal_step")
         z = np.empty(5)
@@ -235,7 +240,78 @@ class DoubleActingCylinder:
             serial_blas_end(blas)
         return z[:4].copy()
 
-    def pressure_rates(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
-        """``(dp_A/dt, dp_B/dt)`` of the chamber pressures at state ``x`` (passed to the valve's spool)."""
+    def pressure_rates_plain(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
+        """``(dp_A/dt, dp_B/dt)`` of the chamber pressures at state ``x`` (passed to the valve's spool); the
+        plain form of :meth:`pressure_rates`."""
         f, _ = self.rhs(x, tau, qa, qb, load)
         return float(f[0]) * self.chamber_pressure(x[0])[1], float(f[1]) * self.chamber_pressure(x[1])[1]
+
+    # --- the same on floats: what the FMU runs -----------------------------------------------------------
+    def _derivative(self, x0: float, x1: float, y: float, v: float, tau: float, qa: FlowPort, qb: FlowPort,
+                    load: TranslationalLoadPort):
+        """:meth:`rhs`'s ``(dp~_A, dp~_B, v')`` by the same expressions, with the terms its Jacobian needs."""
+        (pa, sa), (pb, sb) = self.chamber_pressure(x0), self.chamber_pressure(x1)
+        va = self.va0 + self.aa * y
+        vb = self.vb0 - self.ab * y
+        ka, kb = self.beta / va, self.beta / vb
+        leak = self.ci * (pa - pb)
+        dpa = ka * (qa.flow(pa, tau) - self.aa * v - leak)
+        dpb = kb * (qb.flow(pb, tau) + self.ab * v + leak)
+        da = max(0.0, self.p_vap - x0) if self.cav else 0.0
+        db = max(0.0, self.p_vap - x1) if self.cav else 0.0
+        dpa += da * self.aa * v / va
+        dpb -= db * self.ab * v / vb
+        fr, dfr = self.friction(v)
+        fst, kst, bst = self.stop_force(y, v)
+        m = self.mp + load.mass
+        acc = (self.aa * pa - self.ab * pb - fr - load.force_at(y, v, tau) - fst) / m
+        return dpa, dpb, acc, (pa, sa, pb, sb, va, vb, ka, kb, da, db, dfr, kst, bst, m)
+
+    def step(self, x: np.ndarray, h: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort) -> np.ndarray:
+        """:meth:`step_plain` on floats: the same sub-steps and expressions, the Jacobian written straight
+        into one augmented matrix kept by the object (no arrays made per sub-step but the exponential's)."""
+        n, dt = substeps(h, self.h_max, "max_internal_step")
+        aug = self.__dict__.get("_aug")
+        if aug is None:
+            aug = self._aug = np.zeros((6, 6))
+            self._aug_top = aug[:4].reshape(-1)      # rows 0-3, a view; rows 4 and 5 stay 0 but aug[4, 5]
+        top = self._aug_top
+        aa, ab, ci = self.aa, self.ab, self.ci
+        x0, x1, y, v = (float(c) for c in x)
+        tau = 0.0
+        blas = serial_blas_begin()            # a 6x6 exponential: OpenBLAS's threads only slow it down
+        try:
+            for _ in range(n):
+                dpa, dpb, acc, (pa, sa, pb, sb, va, vb, ka, kb, da, db, dfr, kst, bst, m) = \
+                    self._derivative(x0, x1, y, v, tau, qa, qb, load)
+                j00 = ka * (qa.slope(pa, tau) - ci) * sa
+                j02 = -dpa * aa / va
+                j03 = -ka * aa
+                j11 = kb * (qb.slope(pb, tau) - ci) * sb
+                j12 = dpb * ab / vb
+                j13 = kb * ab
+                if da > 0.0:
+                    j00 -= aa * v / va
+                    j02 -= da * aa * v * aa / (va * va)
+                    j03 += da * aa / va
+                if db > 0.0:
+                    j11 += ab * v / vb
+                    j12 -= db * ab * v * ab / (vb * vb)
+                    j13 -= db * ab / vb
+                top[:] = (j00 * dt, ka * ci * sb * dt, j02 * dt, j03 * dt, ka * qa.rate(pa, tau) * dt, dpa * dt,
+                          kb * ci * sa * dt, j11 * dt, j12 * dt, j13 * dt, kb * qb.rate(pb, tau) * dt, dpb * dt,
+                          0.0, 0.0, 0.0, dt, 0.0, v * dt,
+                          aa / m * sa * dt, -ab / m * sb * dt, -(load.stiffness + kst) / m * dt,
+                          -(dfr + load.damping + bst) / m * dt, -load.dforce_dt / m * dt, acc * dt)
+                aug[4, 5] = dt
+                d0, d1, d2, d3, d4 = expm(aug)[:5, 5].tolist()
+                x0, x1, y, v, tau = x0 + d0, x1 + d1, y + d2, v + d3, tau + d4
+        finally:
+            serial_blas_end(blas)
+        return np.array([x0, x1, y, v])
+
+    def pressure_rates(self, x, tau: float, qa: FlowPort, qb: FlowPort, load: TranslationalLoadPort):
+        """``(dp_A/dt, dp_B/dt)`` of the chamber pressures at state ``x`` (passed to the valve's spool):
+        :meth:`pressure_rates_plain` without the Jacobian."""
+        dpa, dpb, _, terms = self._derivative(float(x[0]), float(x[1]), float(x[2]), float(x[3]), tau, qa, qb, load)
+        return dpa * terms[1], dpb * terms[3]

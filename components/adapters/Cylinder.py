@@ -53,13 +53,13 @@ class Cylinder(Fmi2Slave):
         self.x = self.physics.initial_state()
         self._publish()
 
-    def _publish(self, h: float = 0.0, tau_q: float = 0.0, tau_f: float = 0.0):
+    def _publish(self, h: float = 0.0, tau_q: float = 0.0, tau_f: float = 0.0, ports=None):
         pa, pb = (float(c) for c in self.physics.pressures(self.x))
         y, v = float(self.x[2]), float(self.x[3])
         self.p_A, self.p_B, self.p_L, self.y, self.v = pa, pb, pa - pb, y, v
         self.V_cav_A, self.V_cav_B = self.physics.cavity_volumes(self.x)
         self.F = self.physics.actuator_force(self.x)
-        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *self._ports(tau_q, tau_f))
+        self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *(ports or self._ports(tau_q, tau_f)))
 
     def _ports(self, tau_q: float = 0.0, tau_f: float = 0.0):
         qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
@@ -72,8 +72,9 @@ class Cylinder(Fmi2Slave):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
         tau_q, tau_f = evaluation_offset(self.t_Q, t, h), evaluation_offset(self.t_F, t, h)
-        self.x = self.physics.step(self.x, h, *self._ports(tau_q, tau_f))
-        self._publish(h, tau_q, tau_f)
+        ports = self._ports(tau_q, tau_f)          # the step's inputs: the same ports for the step and the rates
+        self.x = self.physics.step(self.x, h, *ports)
+        self._publish(h, tau_q, tau_f, ports)
 
     def internal_state(self):
         return [float(c) for c in self.x]

@@ -180,3 +180,38 @@ def test_orifice_port_equals_the_valve_flows_at_any_pressure():
         assert qa.slope(pa, 1e-4) == pytest.approx(exact.dq_a_dp_a, rel=1e-9)
     linear = FlowPort(qa.q, qa.dq_dp, qa.p_lin, qa.dq_dt)
     assert abs(linear.flow(0.0, 0.0) - valve.flows(x_s, 0.0, 3.3e6).q_a) > 0.05 * abs(qa.q)
+
+
+@pytest.mark.parametrize("cavitation", [0.0, 1.0])
+def test_float_kernel_agrees_with_the_plain_form(cavitation):
+    """``step`` and ``pressure_rates`` (floats, one augmented matrix kept) against their plain forms on rhs's
+    arrays (``step_plain``, ``pressure_rates_plain``): random states across the stroke and past the end stops,
+    both port forms, cavitating chambers, loads with mass and ramps; agreement to 1e-12 of the state's scale."""
+    rng = np.random.default_rng(23)
+    cyl = DoubleActingCylinder(default_parameters(cavitation=cavitation))
+    n = 0
+    for i in range(200):
+        x = cyl.initial_state() + np.array([rng.normal(0, 3e6), rng.normal(0, 3e6),
+                                            rng.uniform(-1.05, 1.05) * cyl.stroke, rng.normal(0, 0.3)])
+        x[:2] = np.maximum(x[:2], -5e5)
+
+        def port(tau_lin):
+            return FlowPort(rng.normal(0, 1e-4), -abs(rng.normal(0, 1e-11)), rng.normal(3e6, 1e6),
+                            rng.normal(0, 1e-2), tau_lin, k_s=rng.normal(1e-7, 1e-7), dks_dt=rng.normal(0, 1e-4),
+                            p_s=2.1e7, k_t=rng.normal(1e-7, 1e-7), dkt_dt=rng.normal(0, 1e-4), p_t=0.0,
+                            p_tr=rng.uniform(1e4, 1e5), orifice=float(i % 2))
+
+        qa, qb = port(rng.uniform(0, 1e-4)), port(0.0)
+        load = TranslationalLoadPort(rng.normal(0, 1e3), abs(rng.normal(0, 1e5)), abs(rng.normal(0, 1e3)),
+                                     abs(rng.normal(0, 10)), x[2], x[3], rng.normal(0, 1e4), rng.uniform(0, 1e-4))
+        h = float(rng.choice([1e-4, 3e-4, 1e-3]))
+        plain = cyl.step_plain(x, h, qa, qb, load)
+        if not np.all(np.isfinite(plain)):
+            continue
+        scale = np.maximum(np.abs(plain), [1.0, 1.0, 1e-6, 1e-6])
+        assert np.all(np.abs(cyl.step(x, h, qa, qb, load) - plain) <= 1e-12 * scale)
+        rates = np.array(cyl.pressure_rates_plain(plain, h, qa, qb, load))
+        assert np.all(np.abs(np.array(cyl.pressure_rates(plain, h, qa, qb, load)) - rates)
+                      <= 1e-12 * np.maximum(np.abs(rates), 1.0))
+        n += 1
+    assert n > 150
