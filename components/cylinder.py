@@ -42,9 +42,7 @@ import math
 import numpy as np
 
 from .hydraulics import ATMOSPHERE
-from scipy.linalg import expm
-
-from .integrators import exponential_euler_step, serial_blas_begin, serial_blas_end, substeps
+from .integrators import expm_kept, exponential_euler_step, serial_blas_begin, serial_blas_end, substeps
 from .interfaces import FlowPort, TranslationalLoadPort
 from .parameters import ParamSpec, ParameterError, ParameterSet, anyreal, nonnegative, paper_parameters, positive
 
@@ -275,7 +273,8 @@ class DoubleActingCylinder:
         if aug is None:
             aug = self._aug = np.zeros((6, 6))
             self._aug_top = aug[:4].reshape(-1)      # rows 0-3, a view; rows 4 and 5 stay 0 but aug[4, 5]
-        top = self._aug_top
+            self._expm_work = np.empty((5, 6, 6))
+        top, work = self._aug_top, self._expm_work
         aa, ab, ci = self.aa, self.ab, self.ci
         x0, x1, y, v = (float(c) for c in x)
         tau = 0.0
@@ -304,7 +303,7 @@ class DoubleActingCylinder:
                           aa / m * sa * dt, -ab / m * sb * dt, -(load.stiffness + kst) / m * dt,
                           -(dfr + load.damping + bst) / m * dt, -load.dforce_dt / m * dt, acc * dt)
                 aug[4, 5] = dt
-                d0, d1, d2, d3, d4 = expm(aug)[:5, 5].tolist()
+                d0, d1, d2, d3, d4 = expm_kept(aug, work)[:5, 5].tolist()
                 x0, x1, y, v, tau = x0 + d0, x1 + d1, y + d2, v + d3, tau + d4
         finally:
             serial_blas_end(blas)

@@ -62,6 +62,33 @@ def serial_blas_end(before: list[int]) -> None:
         fn(n)
 
 
+try:   # scipy's own Pade kernels behind scipy.linalg.expm (private: without them, expm_kept is expm)
+    from scipy.linalg import bandwidth
+    from scipy.linalg._matfuncs_expm import pade_UV_calc, pick_pade_structure
+except ImportError:       # pragma: no cover - another scipy layout
+    pick_pade_structure = None
+
+
+def expm_kept(a: np.ndarray, work: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.expm(a)`` of a square float64 matrix, the same steps of the same kernels, without its
+    argument handling (a third of its time on a 6x6): ``work`` is its scratch, ``np.empty((5, n, n))``, kept
+    by the caller.  A triangular or diagonal ``a`` (which expm treats apart), a scipy without these kernels or
+    one they fail in: expm itself.  The result may be a view of ``work``: use it before the next call."""
+    if pick_pade_structure is None:
+        return expm(a)
+    lower, upper = bandwidth(a)
+    if lower == 0 or upper == 0:
+        return expm(a)
+    work[0] = a
+    m, s = pick_pade_structure(work)
+    if m < 0 or pade_UV_calc(work, m) != 0:
+        return expm(a)
+    e = work[0]
+    for _ in range(s):
+        e = e @ e
+    return e
+
+
 def exponential_euler_step(f: np.ndarray, jac: np.ndarray, x: np.ndarray, h: float) -> np.ndarray:
     """One exponential Rosenbrock-Euler step ``x + h*phi1(h*J)*f(x)``.
 
