@@ -108,11 +108,14 @@ class CompiledSteps:
         self._keep = []
         insts = (HsInstance * len(self.order))()
         for x, inst in zip(insts, self.order):
-            f = inst.slave._functions
-            names = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep") if inst.fmi3 else \
-                    ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+            raw = inst.__dict__.get("_raw_functions")       # the library's: the same for a kept instance
+            if raw is None:
+                f = inst.slave._functions
+                names = ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep") if inst.fmi3 else \
+                        ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+                raw = inst._raw_functions = tuple(ctypes.cast(f[n], ctypes.c_void_p).value for n in names)
             x.component = inst.slave.component
-            x.set, x.get, x.step = (ctypes.cast(f[n], ctypes.c_void_p).value for n in names)
+            x.set, x.get, x.step = raw
             x.fmi3, x.k = int(inst.fmi3), inst.k
             in_slots = [d if d.__class__ is int else master.slot[f"{inst.name}.{n}"] for n, d in inst.inputs]
             x.n_in, x.n_out = len(in_slots), len(inst.outputs)

@@ -115,6 +115,8 @@ _STEP_OK = Fmi3StepResult() if FMI_VERSION == 3 else True
 #: adapter class -> its pythonfmu variable table (value reference -> variable), made by its first instance:
 #: registering 30-40 variables was a third of the cost of an instantiation or reset
 _VARIABLES: dict[type, dict] = {}
+#: adapter class -> its parameters' default values (:meth:`HydroSlave.default_values`), read once
+_DEFAULTS: dict[type, dict] = {}
 
 
 class HydroSlave(_RuntimeSlave):
@@ -142,7 +144,10 @@ class HydroSlave(_RuntimeSlave):
         self.fmu_time = 0.0
         if FMI_VERSION == 3:
             self._fmi3_setup(from_host="logger" in kwargs)
-        defaults = self.default_values()
+        defaults = _DEFAULTS.get(type(self))
+        if defaults is None:            # the bundled paper file's values: the same for every instance
+            defaults = _DEFAULTS[type(self)] = self.default_values()
+        defaults = dict(defaults)
         defaults.update({k: v for k, v in start_values(self.resources).items() if k in defaults})
         shared = _VARIABLES.get(type(self))
         if shared is not None and list(self.vars) == list(shared)[:len(self.vars)]:
