@@ -125,10 +125,12 @@ class ProportionalPressureValve:
             dq_b_dx=-g2 - g3,
         )
 
-    def ports(self, x_s: float, v_s: float, p_a: float, p_b: float) -> tuple[FlowPort, FlowPort]:
+    def ports(self, x_s: float, v_s: float, p_a: float, p_b: float, flows: ValveFlows | None = None
+              ) -> tuple[FlowPort, FlowPort]:
         """Supplies to chambers A and B at spool ``(x_s, v_s)``: linearised at ``(p_a, p_b)`` and in orifice
-        form (edges ``k (u +- x_s)``, rates ``+-k v_s``; eqs. 2.1-2.4 at any chamber pressure)."""
-        f = self.flows(x_s, p_a, p_b)
+        form (edges ``k (u +- x_s)``, rates ``+-k v_s``; eqs. 2.1-2.4 at any chamber pressure).  ``flows``:
+        :meth:`flows` at the same arguments, if the caller has it already."""
+        f = flows if flows is not None else self.flows(x_s, p_a, p_b)
         k = self.k_orifice
         plus, minus, rate = k * (self.u + x_s), k * (self.u - x_s), k * v_s
         common = dict(p_s=self.ps, p_t=self.pt, p_tr=self.p_tr, orifice=1.0)

@@ -49,7 +49,7 @@ class ProportionalValve(Fmi2Slave):
         self.p_A_lin, self.p_B_lin = self.p_A, self.p_B
         self.dQA_dt, self.dQB_dt = f.dq_a_dx * v_s, f.dq_b_dx * v_s
         self.Q_L = 0.5 * (f.q_a - f.q_b)
-        qa, qb = self.physics.ports(x_s, v_s, self.p_A, self.p_B)
+        qa, qb = self.physics.ports(x_s, v_s, self.p_A, self.p_B, f)
         publish_orifice(self, qa, "A")
         publish_orifice(self, qb, "B", shared=False)
 
