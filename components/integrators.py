@@ -10,11 +10,83 @@
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
 from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm
+
+
+def _openblas_thread_setters() -> list:
+    """``openblas_set_num_threads_local`` of every OpenBLAS loaded in this process (numpy's and scipy's
+    bundled copies; OpenBLAS 0.3.27 and later), found among the mapped libraries (Linux); [] elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return []
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split(None, 5)[5].strip() for line in fh
+                            if len(line.split(None, 5)) == 6 and "openblas" in line.rsplit("/", 1)[-1]})
+    except OSError:
+        return []
+    setters = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LOCAL)
+            fn = lib.openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+        setters.append(fn)
+    return setters
+
+
+_BLAS_SETTERS = _openblas_thread_setters()
+
+
+def serial_blas_begin() -> list[int]:
+    """OpenBLAS single-threaded in the calling thread from now (the setting is per thread: the host's other
+    threads are untouched); returns what :func:`serial_blas_end` restores.
+
+    The cylinder's exponential of a 6x6 matrix goes through LAPACK; OpenBLAS hands even that to its thread
+    pool, and on a loaded 2-core machine a 20 us exponential then takes 1-10 ms (docs/performance.md).  The
+    result is the same: a 6x6 problem is computed alike on one thread."""
+    return [fn(1) for fn in _BLAS_SETTERS]
+
+
+def serial_blas_end(before: list[int]) -> None:
+    """Give the calling thread back the OpenBLAS threads it had before :func:`serial_blas_begin`."""
+    for fn, n in zip(_BLAS_SETTERS, before):
+        fn(n)
+
+
+try:   # scipy's own Pade kernels behind scipy.linalg.expm (private: without them, expm_kept is expm)
+    from scipy.linalg import bandwidth
+    from scipy.linalg._matfuncs_expm import pade_UV_calc, pick_pade_structure
+except ImportError:       # pragma: no cover - another scipy layout
+    pick_pade_structure = None
+
+
+def expm_kept(a: np.ndarray, work: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.expm(a)`` of a square float64 matrix, the same steps of the same kernels, without its
+    argument handling (a third of its time on a 6x6): ``work`` is its scratch, ``np.empty((5, n, n))``, kept
+    by the caller.  A triangular or diagonal ``a`` (which expm treats apart), a scipy without these kernels or
+    one they fail in: expm itself.  The result may be a view of ``work``: use it before the next call."""
+    if pick_pade_structure is None:
+        return expm(a)
+    lower, upper = bandwidth(a)
+    if lower == 0 or upper == 0:
+        return expm(a)
+    work[0] = a
+    m, s = pick_pade_structure(work)
+    if m < 0 or pade_UV_calc(work, m) != 0:
+        return expm(a)
+    e = work[0]
+    for _ in range(s):
+        e = e @ e
+    return e
 
 
 def exponential_euler_step(f: np.ndarray, jac: np.ndarray, x: np.ndarray, h: float) -> np.ndarray:
