@@ -531,7 +531,7 @@ def coupling_categories(coupling: str) -> frozenset[str]:
     parts = frozenset(p.strip() for p in coupling.split("+"))
     bad = sorted(parts - set(CATEGORIES))
     if bad or "value" not in parts:
-        raise ValueError(f"coupling {coupling!r}: valid: {', '.join(COUPLING_CATEGORIES)}, or member categories "
+        raise ValueError(f"unknown coupling {coupling!r}; valid: {', '.join(COUPLING_CATEGORIES)}, or member categories "
                          f"joined with + ({', '.join(CATEGORIES)}; value always)")
     return parts
 
