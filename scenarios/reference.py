@@ -311,3 +311,25 @@ def simulate_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:
     Returns the final state; records nothing (the baseline is timed, not compared).
     """
     return reference_model(resolved).simulate_fixed_step(h)
+
+
+def hand_coupled_fixed_step(resolved: ResolvedScenario, h: float) -> np.ndarray:
+    """The paper's hand-coupled form (:func:`hand_coupled_model`) by classical RK4 at fixed step ``h``: the
+    cheaper of the two monolithic baselines ``bench`` times (the generic one-ODE right-hand side costs some
+    1.2 times as much per call).  Returns the final state."""
+    from components.integrators import rk4_step
+
+    model = hand_coupled_model(resolved)
+    pts = model.breakpoints()
+    samples = set(model.breakpoints_samples())
+    x = [float(v) for v in model.x0()]
+    for a, b in zip(pts[:-1], pts[1:]):
+        if a in samples:
+            model.sample_controller(a, x)
+        n = max(1, int(math.ceil((b - a) / h - 1e-9)))
+        dt = (b - a) / n
+        for i in range(n):
+            t = a + i * dt
+            u = model.command(t)
+            x = rk4_step(lambda y, tt: model.rhs(tt, y, u), x, t, dt)
+    return np.asarray(x)

@@ -4,7 +4,9 @@ For each reference scenario, in the same process:
 
 * ``cosim_s`` -- wall time of the FMU co-simulation at the default steps;
 * ``monolithic_s`` -- the same physics core integrated as one ODE by fixed-step
-  RK4 (:func:`scenarios.reference.simulate_fixed_step`) at the plant step, or
+  RK4 at the plant step -- the cheaper of the paper's hand-coupled form
+  (:func:`scenarios.reference.hand_coupled_fixed_step`) and the generic one ODE
+  (:func:`scenarios.reference.simulate_fixed_step`), named in the line -- or
   where that is unstable (the stiff force system: spool pole ~ -1.1e5 1/s,
   RK4 needs h*|lambda| < 2.78) at the largest stable step, stated;
 * ``ratio`` = cosim_s / monolithic_s and ``rtf`` = simulated s per wall s.
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..catalogue import resolve_scenario
-from ..reference import simulate_fixed_step
+from ..reference import hand_coupled_fixed_step, simulate_fixed_step
 from ..run import simulate
 
 #: scenario -> (overrides, baseline RK4 step [s] or None for the plant step, why)
@@ -83,15 +85,23 @@ def bench_one(name: str, fmu_dir: Path | None = None, repeat: int = 3) -> BenchL
             raise RuntimeError(r.error)
         cosim = min(cosim, r.wall_time)
     error = headline_error(resolved, r) if "@" in name else None
-    mono = math.inf
-    x_end = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        x_end = simulate_fixed_step(resolve_scenario(scenario, overrides), h)
-        mono = min(mono, time.perf_counter() - t0)
-    if x_end is None or not np.all(np.isfinite(x_end)):
-        raise RuntimeError(f"{name}: the RK4 baseline is unstable at h = {h:g} s")
-    return BenchLine(name, cosim, mono, h, note, e.stop_time - e.start_time, error)
+    # the cheaper of the two monolithic forms: the paper's hand-coupled one (if the scenario has one) and the
+    # generic one ODE, each the best of ``repeat``
+    baselines = {"one ODE": simulate_fixed_step}
+    if resolved.scenario.reference:
+        baselines["hand-coupled"] = hand_coupled_fixed_step
+    best = {}
+    for label, fn in baselines.items():
+        mono = math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            x_end = fn(resolve_scenario(scenario, overrides), h)
+            mono = min(mono, time.perf_counter() - t0)
+        if not np.all(np.isfinite(x_end)):
+            raise RuntimeError(f"{name}: the RK4 baseline ({label}) is unstable at h = {h:g} s")
+        best[label] = mono
+    label = min(best, key=best.get)
+    return BenchLine(name, cosim, best[label], h, f"{note}, {label}", e.stop_time - e.start_time, error)
 
 
 FIXED_COST_SCRIPT = """

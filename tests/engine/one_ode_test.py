@@ -15,7 +15,7 @@ import pytest
 from scenarios.catalogue import load_scenario, resolve_scenario, scenario_names
 from scenarios.model import ComponentSpec, Connection, ScenarioError, Signal
 from scenarios.one_ode import OneODE, adapter_class
-from scenarios.reference import hand_coupled_model, simulate_fixed_step, simulate_reference
+from scenarios.reference import hand_coupled_fixed_step, hand_coupled_model, simulate_fixed_step, simulate_reference
 
 #: equality with the hand-coupled references: max difference / range of every recorded signal
 TOL = 1e-9
@@ -88,6 +88,7 @@ def test_fixed_step_rk4_is_the_hand_coupled_baseline():
                 x = rk4_step(lambda y, tt: model.rhs(tt, y, u), x, t, dt)
         new = simulate_fixed_step(resolve_scenario(name, over), h)
         np.testing.assert_allclose(new, x, rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(hand_coupled_fixed_step(resolve_scenario(name, over), h), x)
 
 
 def test_limits_stop_the_run():
