@@ -37,7 +37,7 @@ def test_the_worked_example_runs_as_written(fmu_dir, tmp_path, monkeypatch, caps
     printed = capsys.readouterr().out
     assert re.search(r"y\(0\.5 s\) = [0-9.]+ mm, one ODE [0-9.]+ mm", printed), printed
     # the 10 mm step is reached, and the co-simulation is the one ODE's to 0.1 % of the stroke moved
-    assert result["cylinder.y"][-1] == pytest.approx(0.01, rel=0.05)
+    assert result["cylinder.y"][-1] == pytest.approx(0.01, rel=0.02)
     b = np.interp(result.time, reference.time, reference["cylinder.y"])
     assert np.max(np.abs(result["cylinder.y"] - b)) <= 1e-3 * 0.01
 
