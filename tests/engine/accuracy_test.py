@@ -18,7 +18,10 @@ from scenarios.run import simulate
 TOL_DEFAULT, TOL_TEN_TIMES = 1e-3, 1e-3
 #: scenarios allowed more than 0.1 % at ten times their step: none (cavitation_overrunning_load needed 2e-3
 #: while its 20 kN arrived as a step; built up over 2 ms, with the load's force rate dF_dt, it is 5.8e-4)
-TEN_TIMES_EXCEPTIONS: dict[str, float] = {}
+#: position_servo (built from ports) is held to issue 21's 1 % at ten times its step (measured 7.0e-3 in
+#: cylinder.p_A: at 1 ms the plant step equals the PID's sample period and the 10 mm step's pressure surge
+#: lasts some 3 ms; tests/engine/composed_test.py)
+TEN_TIMES_EXCEPTIONS: dict[str, float] = {"position_servo": 1e-2}
 
 
 def max_rel_errors(name, overrides, fmu_dir, ref_overrides=None):
@@ -170,6 +173,11 @@ JACOBI_BOUNDS = {
     "position_step": 1e-3,
     "velocity_open_loop": 1e-4,
     "velocity_step": 7e-3,
+    # built from ports (measured 4.3e-3, 2.0e-3, 6.2e-6): in the closed loops the controller's command
+    # reaches the valve one plant step late, as in velocity_step
+    "position_servo": 5e-3,
+    "ppcv_motor": 3e-3,
+    "ppcv_motor_open_loop": 1e-4,
 }
 #: the default tier: the scenario that was off and the one with the largest figure (shortened); every
 #: scenario at full length in the slow tier (libcosim too: tests/fmu/interop_test.py)

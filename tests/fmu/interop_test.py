@@ -24,10 +24,18 @@ CASES = [
     ("force_step", dict(stop_time=0.06, step_time=0.01)),
     ("velocity_step", dict(stop_time=0.3, step_time=0.01, controller="feedback_linearization")),
     ("force_p_control", dict(stop_time=0.06, step_time=0.01, Kp=2.7e-3)),
+    ("position_servo", dict(stop_time=0.06, step_time=0.01)),         # a circuit built from ports
 ]
+#: scenarios compared with our run in one Jacobi group (as both hosts step them), and the bound: in
+#: position_servo the PID's command step at 10 ms reaches the servovalve one plant step late in any Jacobi
+#: host, which moves the 10 mm step's pressure surge by 0.1 ms (7.7 % of p_A's range in these 60 ms against
+#: our Gauss-Seidel run; docs/jacobi-hosts.md)
+AGAINST_JACOBI = {"position_servo": 1e-6}
 
 
 def ours(name, over, fmu_dir):
+    if name in AGAINST_JACOBI:
+        over = dict(over, order="jacobi")
     rs = resolve_scenario(name, dict(over, output_interval=rs_step(name, over)))
     r = simulate(rs, fmu_dir)
     assert r.ok, r.error
@@ -59,7 +67,7 @@ def test_libcosim_runs_the_export(fmu_dir, exported, name, over):
     rs, r = ours(name, over, fmu_dir)
     theirs = run_libcosim(exported[name], rs.experiment.step_size, rs.experiment.stop_time, rs.experiment.headline)
     errs = compare(r.signals, theirs, rs.experiment.headline)
-    assert max(errs.values()) < 0.01, errs
+    assert max(errs.values()) < AGAINST_JACOBI.get(name, 0.01), errs
     assert all(np.all(np.isfinite(theirs[c])) for c in rs.experiment.headline)
 
 
@@ -68,7 +76,7 @@ def test_fmpy_ssp_runner_runs_the_export(fmu_dir, exported, name, over):
     rs, r = ours(name, over, fmu_dir)
     theirs = run_fmpy_ssp(exported[name], rs.experiment.step_size, rs.experiment.stop_time, rs.experiment.headline)
     errs = compare(r.signals, theirs, rs.experiment.headline)
-    assert max(errs.values()) < 0.01, errs
+    assert max(errs.values()) < AGAINST_JACOBI.get(name, 0.01), errs
 
 
 @pytest.mark.parametrize("name, over", [CASES[1], CASES[3]])
