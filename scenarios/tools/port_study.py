@@ -87,6 +87,11 @@ STUDY: dict[str, tuple[dict, str]] = {
         dict(pull_time=0.005, pull_end=0.007, stop_time=0.045),
         "the pull moved from 50 ms to 5 ms (the system rests until it starts: the reference is the same, "
         "shifted), stop 45 ms instead of 90 ms"),
+    "position_servo": (dict(force_on=0.05, force_end=0.052, stop_time=0.1),
+                       "the 10 mm step, its pressure surge and 100 controller samples, with the 2 kN load force "
+                       "moved from 0.3 s to 50 ms; stop 0.1 s instead of 0.6 s"),
+    "ppcv_motor": (dict(stop_time=0.3), "first 0.3 s of 2 s: the 30 rad/s step (2 % band at 0.13 s) and 60 "
+                                        "controller samples; the load pulse is a slower, smaller transient"),
 }
 
 
