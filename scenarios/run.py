@@ -217,7 +217,9 @@ def _save_figure(result: CosimResult, headline: list[str], path: Path, title: st
             panel(ax, col, result, factor)
     axes[-1, 0].set_xlabel("time [s]")
     if title:
-        fig.suptitle(title, fontsize=10)
+        import textwrap
+
+        fig.suptitle(textwrap.fill(title, 100), fontsize=10)     # a long description wraps, not clipped
     if result.error:
         axes[0, 0].set_title(f"run failed: {result.error[:90]}", fontsize=8, color="red")
     elif result.interrupted:
