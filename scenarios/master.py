@@ -342,6 +342,7 @@ class Master:
         grid = self._time_grid()
         n_steps = len(grid) - 1
         every = max(1, int(round(e.output_interval / h))) if e.output_interval else 1
+        every = min(every, max(1, n_steps))     # rows at the end only either way; fits the C loop's long
         rec_slots = [self._record_slot(r) for r in self.record]
         data = np.full((n_steps // every + 2, 1 + len(rec_slots)), np.nan)
         vals = [0.0] * len(self.slot)

@@ -116,7 +116,9 @@ class CompiledSteps:
                 raw = inst._raw_functions = tuple(ctypes.cast(f[n], ctypes.c_void_p).value for n in names)
             x.component = inst.slave.component
             x.set, x.get, x.step = raw
-            x.fmi3, x.k = int(inst.fmi3), inst.k
+            # an instance due every k >= n_steps steps is due at n = 0 alone in both loops (its step ends at the
+            # stop time): clamped, so that a step of 1e30 s does not overflow the C int into 0 (n % 0: SIGFPE)
+            x.fmi3, x.k = int(inst.fmi3), min(inst.k, len(grid))
             in_slots = [d if d.__class__ is int else master.slot[f"{inst.name}.{n}"] for n, d in inst.inputs]
             x.n_in, x.n_out = len(in_slots), len(inst.outputs)
             ins, outs = _ints(in_slots), _ints(inst.out_slots)

@@ -142,15 +142,19 @@ def test_run_to_files_writes_csv_and_png(fmu_dir, tmp_path):
     assert (tmp_path / "velocity_open_loop.csv").exists() and (tmp_path / "velocity_open_loop.png").exists()
 
 
-@pytest.mark.parametrize("name, stop", [("velocity_step", 0.02), ("force_step", 0.01), ("position_pid", 0.01)])
-def test_compiled_loop_gives_the_python_loops_results_to_the_bit(fmu_dir, monkeypatch, name, stop):
+@pytest.mark.parametrize("name, stop, over", [
+    ("velocity_step", 0.02, {}), ("force_step", 0.01, {}), ("position_pid", 0.01, {}),
+    # a controller step far beyond the run (k = 1e34 plant steps: overflowed the C int to 0, n % 0 was SIGFPE)
+    ("position_pid", 0.005, {"controller.step": 1e30}), ("velocity_step", 0.005, {"controller.step": 1e30}),
+    ("force_step", 0.003, {"output_interval": 1e30})])
+def test_compiled_loop_gives_the_python_loops_results_to_the_bit(fmu_dir, monkeypatch, name, stop, over):
     """scenarios/native/step_loop.c makes the Python loop's calls in the same order with the same arithmetic:
     every recorded value is the same float (multi-rate controllers, signals and Jacobi groups included)."""
     from scenarios.steploop import ENV, macro_steps_function
 
     if macro_steps_function() is None:
         pytest.skip("no C compiler: the master runs its Python loop only")
-    rs = resolve_scenario(name, dict(stop_time=stop))
+    rs = resolve_scenario(name, dict(over, stop_time=stop))
     compiled = simulate(rs, fmu_dir)
     monkeypatch.setenv(ENV, "python")
     assert macro_steps_function() is None
