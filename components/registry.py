@@ -203,6 +203,11 @@ _SHARED = (("pS", "Pa", "orifice form: pressure behind the supply edges (gauge)"
            ("orifice", "1", "1: Q = [kS]+ g(pS - p) - [kT]+ g(p - pT) is published; 0: use the linear form"))
 
 
+#: members an actuator's two chambers share (one variable each, not one per port): both chambers must be fed
+#: by the same valve
+SHARED_PORT_MEMBERS = ("t_Q",) + tuple(n for n, _, _ in _SHARED)
+
+
 def _orifice_vars(receiving: bool) -> tuple[Var, ...]:
     out = [Var(f"{n}{s}" if n[0] == "k" else f"dk{n[2]}{s}_dt", u, d) for s in ("A", "B") for n, u, d in _EDGE]
     for n, u, d in _SHARED:

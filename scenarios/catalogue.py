@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from components.parameters import PARAM_DIR, reload_parameter_files
+
 from .hooks import parse_hooks
 from .model import Experiment, Scenario, ScenarioError, ScenarioParameter, Signal
 from .signals import resolve
@@ -66,6 +68,7 @@ def scenario_names() -> list[str]:
 
 
 _PARSED: dict[tuple, bytes] = {}
+_PARAMS_SEEN: list[int] = []     # the parameter files' latest mtime when last looked at
 
 
 def load_scenario(name: str) -> Scenario:
@@ -77,12 +80,28 @@ def load_scenario(name: str) -> Scenario:
                             f"(or the path of an experiment file, NAME.toml)")
     if path.parent != EXPERIMENT_DIR:
         name = path.stem
-    watched = [*SYSTEM_DIR.glob("*.ssd"), *CIRCUIT_DIR.glob("*.toml"), *path.parent.glob("*.toml")]
-    key = (str(path), path.stat().st_mtime_ns, max((f.stat().st_mtime_ns for f in watched), default=0))
+    params = max((f.stat().st_mtime_ns for f in PARAM_DIR.glob("*.toml")), default=0)
+    if _PARAMS_SEEN and _PARAMS_SEEN[0] != params:       # a parameter file was edited: read them again
+        reload_parameter_files()
+    _PARAMS_SEEN[:] = [params]
+    watched = [*SYSTEM_DIR.glob("*.ssd"), *CIRCUIT_DIR.glob("*.toml"), *path.parent.glob("*.toml"),
+               *_circuit_file(path)]
+    key = (str(path), path.stat().st_mtime_ns, max((f.stat().st_mtime_ns for f in watched), default=0), params)
     hit = _PARSED.get(key)
     if hit is None:   # kept pickled: a fresh copy from bytes is 5 times faster than copy.deepcopy
         hit = _PARSED[key] = pickle.dumps(_parse_scenario(name, path), pickle.HIGHEST_PROTOCOL)
     return pickle.loads(hit)
+
+
+def _circuit_file(path: Path) -> list[Path]:
+    """The circuit file an experiment file names by a path (watched for changes with it), if any."""
+    try:
+        with path.open("rb") as fh:
+            ref = str(tomllib.load(fh).get("circuit", ""))
+    except (OSError, tomllib.TOMLDecodeError):
+        return []
+    target = path.parent / ref
+    return [target] if ref.endswith(".toml") and target.exists() else []
 
 
 def _system(raw: dict, path: Path):
@@ -97,6 +116,24 @@ def _system(raw: dict, path: Path):
         raise ScenarioError(f"{path}: no circuit = \"...\" (or system = \"...\")")
     ref = str(raw["system"])
     return read_ssd(path.parent / ref if ref.endswith(".ssd") else SYSTEM_DIR / f"{ref}.ssd"), None
+
+
+def _check_input_targets(scenario: Scenario) -> None:
+    """Every ``[inputs."instance.variable"]`` names an input of a part (checked before what is left undriven,
+    so a typo is reported as what it is)."""
+    from components.registry import FMUS
+
+    parts = {c.name: c.fmu for c in scenario.system.components}
+    for target in scenario.experiment.inputs:
+        inst, _, var = target.partition(".")
+        if inst not in parts:
+            raise ScenarioError(f"{scenario.name}: [inputs.\"{target}\"]: unknown component {inst!r}; valid: "
+                                f"{', '.join(parts)}")
+        spec = FMUS.get(parts[inst])
+        if spec is not None and var not in {v.name for v in spec.inputs}:
+            kind = "an output" if var in {v.name for v in spec.outputs} else "not a variable"
+            raise ScenarioError(f"{scenario.name}: [inputs.\"{target}\"]: {var!r} is {kind} of {parts[inst]}; "
+                                f"its inputs: {', '.join(v.name for v in spec.inputs)}")
 
 
 def _check_driven(scenario: Scenario, circuit) -> None:
@@ -120,12 +157,20 @@ def _parse_scenario(name: str, path: Path) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"cannot read experiment {path}: {exc}") from None
     system, circuit = _system(raw, path)
+    for key in ("stop_time", "step_size"):
+        if key not in raw:
+            raise ScenarioError(f"{path}: no {key} = ... (seconds)")
     params = {}
     for pname, p in raw.get("parameters", {}).items():
+        if not isinstance(p, dict) or "default" not in p:
+            raise ScenarioError(f"{path}: [parameters.{pname}] has no default = ...")
         params[pname] = ScenarioParameter(pname, float(p["default"]), p.get("unit", ""), p.get("description", ""),
                                           tuple(p.get("targets", ())), tuple(p.get("choices", ())))
     inputs = {}
     for target, sig in raw.get("inputs", {}).items():
+        if not isinstance(sig, dict) or "type" not in sig:
+            raise ScenarioError(f"{path}: [inputs.\"{target}\"] has no type = ... (a signal: step, ramp, sine, "
+                                f"constant, table ...)")
         sig = dict(sig)
         kind = sig.pop("type")
         inputs[target] = Signal(kind, sig)
@@ -137,13 +182,15 @@ def _parse_scenario(name: str, path: Path) -> Scenario:
         order=[list(g) for g in raw.get("order", [])],
         inputs=inputs,
         outputs=list(raw.get("outputs", [])),
-        headline=list(raw.get("headline", [])),
+        # no headline: the first three outputs are plotted and compared (as Circuit.scenario does)
+        headline=list(raw.get("headline", list(raw.get("outputs", []))[:3])),
         output_interval=raw.get("output_interval"),
     )
     if not exp.order and circuit is not None:
         exp.order = circuit.order()
     scenario = Scenario(name, raw.get("description", ""), system, exp, params, raw.get("reference", ""), str(path),
                         hooks=parse_hooks(raw.get("hooks"), str(path)))
+    _check_input_targets(scenario)
     if circuit is not None:
         _check_driven(scenario, circuit)
         scenario.ports = circuit.port_of()

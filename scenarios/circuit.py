@@ -40,7 +40,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from components.registry import FMUS, PORT_KINDS, Port, fmu as registry_fmu
+from components.registry import FMUS, PORT_KINDS, SHARED_PORT_MEMBERS, Port, fmu as registry_fmu
 
 from .model import ComponentSpec, Connection, Scenario, ScenarioError, SystemStructure
 
@@ -88,10 +88,12 @@ class Circuit:
     """Parts and port connections; :meth:`system` expands them into a checked :class:`SystemStructure`.
 
     >>> c = Circuit("axis", "servovalve driving a cylinder")
-    >>> c.add("servovalve", "Servovalve"); c.add("cylinder", "Cylinder")
-    >>> c.connect("servovalve.A", "cylinder.A"); c.connect("servovalve.B", "cylinder.B")
+    >>> _ = c.add("servovalve", "Servovalve").add("cylinder", "Cylinder")
+    >>> _ = c.connect("servovalve.A", "cylinder.A").connect("servovalve.B", "cylinder.B")
     >>> len(c.system().connections)
-    26
+    23
+
+    (the cylinder's rod is optional: with no load it moves against nothing)
     """
 
     def __init__(self, name: str, description: str = ""):
@@ -215,6 +217,12 @@ class Circuit:
             for v in e.variables:
                 first = driven.get(v.dst)
                 if first is not None and first[0] != v.src:   # the same member of two work ports is fine
+                    inst, member = v.dst.split(".", 1)
+                    if member in SHARED_PORT_MEMBERS and first[1] is not e.connection:
+                        raise CircuitError(
+                            f"{first[1]} and {e.connection}: both work ports of {inst} must come from the same "
+                            f"valve ({inst} takes one {', '.join(SHARED_PORT_MEMBERS)} for both; two valves on "
+                            f"one actuator are not supported yet)")
                     raise CircuitError(f"{v.dst} is driven twice: by {first[1]} and by {e.connection}")
                 driven[v.dst] = (v.src, e.connection)
         used = {(ref.split(".", 1)[0], ref.split(".", 1)[1]) for e in out for ref in (e.connection.a, e.connection.b)}
@@ -262,11 +270,14 @@ class Circuit:
         file's ``[inputs]``; ``steps``: per-instance communication steps (a controller's sample time);
         ``outputs``: recorded ``instance.variable`` (``"all"``: everything); ``headline``: plotted ones.
         """
-        from .catalogue import _check_driven
+        from .catalogue import _check_driven, _check_input_targets
         from .model import Experiment, Signal
 
         sigs = {}
         for target, spec in (inputs or {}).items():
+            if not isinstance(spec, dict):
+                raise CircuitError(f"inputs[{target!r}] = {spec!r}: give a signal as a dict, e.g. "
+                                   f"{{\"type\": \"constant\", \"value\": {spec!r}}}")
             spec = dict(spec)
             if "type" not in spec:
                 raise CircuitError(f"inputs[{target!r}] has no type (constant, step, ramp, sine, table)")
@@ -276,7 +287,12 @@ class Circuit:
                          order=[list(g) for g in order] if order else self.order(), inputs=sigs,
                          outputs=list(outputs) or list(headline), headline=list(headline) or list(outputs)[:3],
                          output_interval=output_interval)
+        recorded = set(exp.outputs)
+        missing = [h for h in exp.headline if h not in recorded and "all" not in recorded]
+        if missing:
+            raise CircuitError(f"headline {', '.join(missing)} not among the recorded outputs; add to outputs")
         sc = Scenario(name or self.name, self.description, self.system(), exp, {}, "", "")
+        _check_input_targets(sc)
         _check_driven(sc, self)
         sc.ports = self.port_of()
         return sc
@@ -297,7 +313,10 @@ class Circuit:
                 for k, v in params.items():
                     if not isinstance(v, (int, float)) or isinstance(v, bool):
                         raise CircuitError(f"{where}: parts.{pname}.{k} = {v!r} is not a number")
-                c.add(pname, value["fmu"], value.get("parameters"), value.get("section"), **params)
+                try:
+                    c.add(pname, value["fmu"], value.get("parameters"), value.get("section"), **params)
+                except CircuitError as exc:
+                    raise CircuitError(f"{where}: {exc}") from None
             else:
                 raise CircuitError(f"{where}: parts.{pname} must be an FMU name or a table with fmu = \"...\"")
         conns = raw.get("connections", [])

@@ -160,6 +160,20 @@ def check_experiment(e: Experiment) -> None:
             raise ScenarioError(f"communication step of {name} = {h!r} s must be > 0 s")
 
 
+def check_plan(system: SystemStructure, e: Experiment) -> None:
+    """Refuse an order that does not list every component once, or a per-instance step of a component the
+    system does not have (before any FMU is loaded; the one-ODE run checks the same)."""
+    names = [c.name for c in system.components]
+    seen = [n for g in (e.order or [names]) for n in g]
+    for n in list(seen) + list(e.steps):
+        if n not in names:
+            raise ScenarioError(f"unknown component {n!r}; valid: {', '.join(names)}")
+    if sorted(seen) != sorted(names):
+        missing = sorted(set(names) - set(seen))
+        dup = sorted({n for n in seen if seen.count(n) > 1})
+        raise ScenarioError(f"order must list every component once; missing: {missing}, repeated: {dup}")
+
+
 class Master:
     """Loads the FMUs of a system, connects them and steps them.
 
@@ -205,6 +219,7 @@ class Master:
     # --- set-up -------------------------------------------------------------------
     def _check_experiment(self) -> None:
         check_experiment(self.experiment)
+        check_plan(self.system, self.experiment)
 
     def _instance(self, name: str) -> Instance:
         inst = self.instances.get(name)

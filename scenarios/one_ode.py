@@ -100,11 +100,13 @@ class OneODE:
     """A resolved scenario as one ODE (see the module docstring)."""
 
     def __init__(self, resolved: ResolvedScenario):
-        from .master import expand_outputs, rate_companion
+        from .master import check_experiment, check_plan, expand_outputs, rate_companion
 
         self.resolved = resolved
         self.exp = e = resolved.experiment
         system = resolved.system
+        check_experiment(e)          # the co-simulation's checks, though the one ODE has no steps or order
+        check_plan(system, e)
         self.forms, self.adapters = {}, {}
         for comp in system.components:
             if comp.fmu not in FORMS:

@@ -138,6 +138,7 @@ def test_a_signal_source_fmu_is_the_experiment_signal():
                                                                            final=30.0)))
     sc.system.connections.append(Connection("ref.y", "controller.r"))
     sc.experiment.inputs = {}
+    sc.experiment.order = [["ref"]] + sc.experiment.order
     with_source = simulate_reference(resolve_scenario(sc, over)).signals
     with_signal = simulate_reference(resolve_scenario(_kim_with_pid(), over)).signals
     cols = [c for c in with_signal.dtype.names if c != "time"]
@@ -161,6 +162,7 @@ def test_two_circuits_in_one_system_in_any_order():
 
     sc = copy.deepcopy(cho)
     sc.system.components = [comps[n] for n in ("rload", "cylinder", "motor", "load", "servovalve", "valve")]
+    sc.experiment.order = [[c.name for c in sc.system.components]]
     sc.system.connections = cho.system.connections + [Connection(ren(c.src), ren(c.dst))
                                                       for c in kim.system.connections]
     sc.experiment.inputs = dict(cho.experiment.inputs, **{"servovalve.u": Signal("step", dict(
