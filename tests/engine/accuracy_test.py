@@ -174,10 +174,11 @@ JACOBI_BOUNDS = {
     "velocity_open_loop": 1e-4,
     "velocity_step": 7e-3,
     # built from ports (measured 4.3e-3, 2.0e-3, 6.2e-6): in the closed loops the controller's command
-    # reaches the valve one plant step late, as in velocity_step
+    # reaches the valve one plant step late, as in velocity_step; ppcv_motor_open_loop in libcosim 2.4e-4
+    # (tests/fmu/interop_test.py: libcosim's run differs from our Jacobi run there)
     "position_servo": 5e-3,
     "ppcv_motor": 3e-3,
-    "ppcv_motor_open_loop": 1e-4,
+    "ppcv_motor_open_loop": 5e-4,
 }
 #: the default tier: the scenario that was off and the one with the largest figure (shortened); every
 #: scenario at full length in the slow tier (libcosim too: tests/fmu/interop_test.py)

@@ -142,6 +142,10 @@ def fault_sweep_then_resume(fmu_dir, out: Path, sig: int, group: bool, after_run
         assert ("run the same command again to resume" in line            # mid-study
                 or "after every run of the study had finished" in line      # in its summary
                 or line == "error: interrupted"), line                      # before main() ran
+    elif proc.returncode == -sig:
+        # the signal came while the interpreter was still importing, before the command had installed its
+        # handlers: the default action ends it, and it had not started anything
+        assert not err.strip() and n_done(out) == 0, err
     else:
         assert proc.returncode == 0, err             # it finished before the signal
     assert_every_file_whole(out, temporaries_allowed=killed)

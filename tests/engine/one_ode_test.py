@@ -32,13 +32,13 @@ def max_difference(a: np.ndarray, b: np.ndarray, columns) -> dict[str, float]:
     return out
 
 
-def _compare(name, overrides):
+def _compare(name, overrides, tol=TOL):
     old = hand_coupled_model(resolve_scenario(name, overrides)).simulate()
     new = simulate_reference(resolve_scenario(name, overrides))
     cols = resolve_scenario(name, overrides).experiment.outputs
     assert list(new.signals.dtype.names) == ["time"] + cols
     diff = max_difference(old.signals, new.signals, cols)
-    assert max(diff.values()) <= TOL, diff
+    assert max(diff.values()) <= tol, diff
     return old, new
 
 
@@ -62,10 +62,18 @@ def test_equals_with_the_load_pulse():
                                    load_off=0.35, stop_time=0.5))
 
 
+#: the load pulse of Kim & Chang sec. 5.4 switches at 1.0 and 1.5 s, on sample instants of the 5 ms controller:
+#: there the two forms put switch and sample on either side of each other by rounding (the same as in
+#: test_kim_motor_under_a_pid_equals_the_hand_coupled_form); measured 5.9e-9 of range (taylor), below 1e-9 for
+#: the other two controllers
+TOL_SWITCH_ON_SAMPLE = 1e-8
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["feedback_linearization", "taylor", "taylor_integral"])
 def test_equals_with_the_load_pulse_and_every_kim_controller(controller):
-    _compare("velocity_step", dict(controller=controller, reference=20.0, load_torque=10.0, stop_time=1.7))
+    _compare("velocity_step", dict(controller=controller, reference=20.0, load_torque=10.0, stop_time=1.7),
+             tol=TOL_SWITCH_ON_SAMPLE)
 
 
 def test_fixed_step_rk4_is_the_hand_coupled_baseline():
