@@ -93,13 +93,21 @@ def load_scenario(name: str) -> Scenario:
     return pickle.loads(hit)
 
 
+_CIRCUIT_REF: dict[tuple[str, int], str] = {}
+
+
 def _circuit_file(path: Path) -> list[Path]:
-    """The circuit file an experiment file names by a path (watched for changes with it), if any."""
-    try:
-        with path.open("rb") as fh:
-            ref = str(tomllib.load(fh).get("circuit", ""))
-    except (OSError, tomllib.TOMLDecodeError):
-        return []
+    """The circuit file an experiment file names by a path (watched for changes with it), if any; the
+    experiment file is read for it once per version (a sweep resolves the same scenario thousands of times)."""
+    key = (str(path), path.stat().st_mtime_ns)
+    ref = _CIRCUIT_REF.get(key)
+    if ref is None:
+        try:
+            with path.open("rb") as fh:
+                ref = str(tomllib.load(fh).get("circuit", ""))
+        except (OSError, tomllib.TOMLDecodeError):
+            ref = ""
+        _CIRCUIT_REF[key] = ref
     target = path.parent / ref
     return [target] if ref.endswith(".toml") and target.exists() else []
 
