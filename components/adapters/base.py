@@ -29,10 +29,12 @@ or in ``build_fmus.py``:
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import operator
 import os
+import struct
 import warnings
 from typing import Any
 
@@ -62,8 +64,35 @@ else:
         from pythonfmu import Fmi2Variability as Variability, Real as _RealVariable
         from pythonfmu.enums import Fmi2Status as Status
 
+def _fixed_instance_guid(module) -> None:
+    """pythonfmu(3)'s slave draws a time-based UUID for every instance (``self.guid = uuid1()``; 1 % of a short
+    run), used only when its builder writes modelDescription.xml.  In the runtime bundled into an FMU
+    (never the builder's) the instances get one fixed UUID instead."""
+    import uuid
+
+    fixed = uuid.UUID(int=0)
+    module.uuid1 = lambda: fixed
+
+
+if __package__ and __package__.split(".")[0].startswith("hydroservo_"):    # inside an FMU (resources/hydroservo_*)
+    try:
+        if FMI_VERSION == 3:
+            from .._pythonfmu3 import fmi3slave as _slave_module
+        else:
+            from .._pythonfmu import fmi2slave as _slave_module
+        _fixed_instance_guid(_slave_module)
+    except ImportError:
+        pass
+
 from ..parameters import ParamSpec, ParameterError, ParameterSet, paper_values
 from ..registry import Var  # noqa: F401  (the adapters' variable type; the tables are in the registry)
+
+
+#: the value reference of the guard's link call (``HS_LINK_VR`` in components/native/guard_common.h): a set
+#: of (address, length) that hands this instance the guard's exchange block; never a variable of an FMU
+LINK_VR = 2147480000
+#: the block's control words after its values (guard_common.h: ``XW_PENDING``, ``XW_FRESH``, ``XW_ACK``)
+XW_PENDING, XW_FRESH, XW_ACK, XW_WORDS = 0, 1, 2, 3
 
 
 class FMUInputError(ValueError):
@@ -105,6 +134,12 @@ _STEP_OK = Fmi3StepResult() if FMI_VERSION == 3 else True
 #: adapter class -> its pythonfmu variable table (value reference -> variable), made by its first instance:
 #: registering 30-40 variables was a third of the cost of an instantiation or reset
 _VARIABLES: dict[type, dict] = {}
+#: adapter class -> (its shared variable table, the attribute name of each value reference)
+_NAMES: dict[type, tuple] = {}
+#: adapter class -> (its shared variable table, block length, :meth:`HydroSlave._link_layout`)
+_LINKS: dict[type, tuple] = {}
+#: (adapter class, "input" or "output") -> a function of an instance that returns those values as a tuple
+_GETTERS: dict[tuple[type, str], Any] = {}
 #: adapter class -> its parameters' default values (:meth:`HydroSlave.default_values`), read once
 _DEFAULTS: dict[type, dict] = {}
 
@@ -160,6 +195,8 @@ class HydroSlave(_RuntimeSlave):
         # with the C guard layer in front (build_fmus.py, Linux) an error is reported by logging it: the
         # guard turns the call into fmi2Error; raising would make pythonfmu release Python objects twice
         self.guarded = GUARDED
+        #: the guard's exchange block (:meth:`_link`), or None: every value then comes through get/set calls
+        self._xblock = None
 
     def _register_variables(self, defaults: dict[str, float]) -> None:
         """Register the parameters, inputs and outputs with pythonfmu (the first instance of a class; later
@@ -259,16 +296,25 @@ class HydroSlave(_RuntimeSlave):
             self.log(message, Status.error)
         raise FMUInputError(message)
 
-    def _check_finite(self, variables: tuple[Var, ...], what: str) -> None:
+    def _values(self, variables: tuple[Var, ...], what: str) -> tuple:
+        """The values of ``variables`` (this instance's inputs or outputs, ``what``) as a tuple."""
+        key = (type(self), what)
+        getter = _GETTERS.get(key)
+        if getter is None:
+            get = operator.attrgetter(*(v.name for v in variables))
+            getter = _GETTERS[key] = get if len(variables) > 1 else (lambda slave: (get(slave),))
+        return getter(self)
+
+    def _check_finite(self, variables: tuple[Var, ...], what: str, values: tuple | None = None) -> None:
+        """Fail (logged, naming the variable, value and unit) if one of ``variables`` is not finite;
+        ``values``: theirs, if the caller has them already."""
         if not variables:
             return
-        getter = self.__dict__.get(f"_get_{what}")
-        if getter is None:
-            getter = operator.attrgetter(*(v.name for v in variables))
-            self.__dict__[f"_get_{what}"] = getter
-        values = getter(self)
-        # one sum is finite exactly when every term is (NaN and Inf propagate, overflow is caught too)
-        if math.isfinite(math.fsum(values) if len(variables) > 1 else values):
+        if values is None:
+            values = self._values(variables, what)
+        # the sum is finite when every term is (NaN and Inf propagate); an overflow of the sum alone
+        # (terms near 1e308) goes on to the check of each term
+        if math.isfinite(sum(values)):
             return
         for var in variables:
             value = getattr(self, var.name)
@@ -330,13 +376,20 @@ class HydroSlave(_RuntimeSlave):
             # else: a state taken after an exit was restored in initialisation mode, and it stands
             self._check_finite(self.INPUTS, "input")
             self._check_finite(self.OUTPUTS, "output")
+            if self._xblock is not None:
+                self._x_write()
         except FMUInputError:
             if not self.guarded:
                 raise
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        block = self._xblock
+        if block is not None and block[self._x_pending]:    # inputs the host set since the last step
+            unpack, offset, names = self._x_in
+            self.__dict__.update(zip(names, unpack(block, offset)))
+            block[self._x_pending] = 0.0
         try:
-            if not (math.isfinite(step_size) and step_size > 0.0):
+            if not 0.0 < step_size < math.inf:
                 self.fail(f"{self.instance_name}: communication step {step_size} s must be > 0")
             self.fmu_time = current_time
             if not self.guarded:     # the guard checks the inputs in C before it forwards a step
@@ -350,7 +403,10 @@ class HydroSlave(_RuntimeSlave):
             except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
                 self._numerical_failure(exc)
             self.fmu_time = current_time + step_size
-            self._check_finite(self.OUTPUTS, "output")
+            outputs = self._values(self.OUTPUTS, "output")
+            self._check_finite(self.OUTPUTS, "output", outputs)
+            if block is not None:
+                self._x_write(outputs)
         except FMUInputError:
             if FMI_VERSION == 3:        # pythonfmu3 returns the step's status: fmi3Error, guarded or not
                 return Fmi3StepResult(status=Status.error)
@@ -362,10 +418,16 @@ class HydroSlave(_RuntimeSlave):
     def _names(self) -> list[str]:
         names = self.__dict__.get("_vr_names")
         if names is None:
-            # FMI 3.0's independent variable reads the FMU's clock
-            independent = getattr(Causality, "independent", None)
-            names = self._vr_names = ["fmu_time" if independent is not None and v.causality == independent
-                                      else v.name for v in self.vars.values()]
+            known = _NAMES.get(type(self))
+            if known is not None and known[0] is self.vars:     # the class's shared table (_VARIABLES)
+                names = known[1]
+            else:
+                # FMI 3.0's independent variable reads the FMU's clock
+                independent = getattr(Causality, "independent", None)
+                names = ["fmu_time" if independent is not None and v.causality == independent else v.name
+                         for v in self.vars.values()]
+                _NAMES[type(self)] = (self.vars, names)
+            self._vr_names = names
         return names
 
     # every variable is a plain instance attribute (set in __init__): read and written in the instance's
@@ -377,10 +439,60 @@ class HydroSlave(_RuntimeSlave):
         return [getattr(self, names[vr]) for vr in vrs]
 
     def set_real(self, vrs, values):
+        if vrs and vrs[0] == LINK_VR:
+            self._link(values)
+            return
         names = self._names()
         for vr, value in zip(vrs, values):
             setattr(self, names[vr], value)
         self._init_outputs_stale = True
+
+    # --- the guard's exchange block ----------------------------------------------------------------------
+    def _link(self, values) -> None:
+        """Take the guard's exchange block (components/native/guard_common.h, "the exchange block"): ``values``
+        are its address and its number of value references.  In step mode the guard keeps there the inputs a
+        host sets and answers a host's gets of inputs and outputs from it; this instance takes its inputs
+        from the block at the start of a step (when the guard marked them pending) and writes its outputs
+        into it at the end (and at the exit of initialisation).  Acknowledged by writing the length into the
+        block's ``XW_ACK`` word; not taken (the guard then forwards every call) unless the inputs and the
+        outputs each have consecutive value references, as the adapters register them."""
+        self._xblock = None
+        address, n = int(values[0]), int(values[1])
+        if not self.guarded or address <= 0:
+            return
+        known = _LINKS.get(type(self))
+        if known is None or known[0] is not self.vars or known[1] != n:
+            known = _LINKS[type(self)] = (self.vars, n, self._link_layout(n))
+        layout = known[2]
+        if layout is None:
+            return
+        self._x_in, self._x_out, self._x_pending, self._x_fresh = layout
+        block = (ctypes.c_double * (n + XW_WORDS)).from_address(address)
+        block[n + XW_ACK] = float(n)
+        self._xblock = block
+
+    def _link_layout(self, n: int):
+        """Where the inputs and outputs lie in an exchange block of ``n`` values, or None if they do not lie
+        as the adapters register them (inputs, then outputs, each at consecutive value references)."""
+        variables = list(self.vars.items())
+        if n != len(variables) or [vr for vr, _ in variables] != list(range(n)):
+            return None
+        names = self._names()
+        ins = [vr for vr, v in variables if v.causality == Causality.input]
+        outs = [vr for vr, v in variables if v.causality == Causality.output]
+        if not outs or any(b - a != 1 for seq in (ins, outs) for a, b in zip(seq, seq[1:])):
+            return None
+        if tuple(names[vr] for vr in outs) != tuple(v.name for v in self.OUTPUTS):
+            return None                                 # outputs in another order than OUTPUTS
+        x_in = (struct.Struct(f"={len(ins)}d").unpack_from, 8 * (ins[0] if ins else 0), tuple(names[vr] for vr in ins))
+        x_out = (struct.Struct(f"={len(outs)}d").pack_into, 8 * outs[0])
+        return x_in, x_out, n + XW_PENDING, n + XW_FRESH
+
+    def _x_write(self, outputs: tuple | None = None) -> None:
+        """The outputs (``OUTPUTS`` order; read here if not given) into the exchange block, marked fresh."""
+        pack, offset = self._x_out
+        pack(self._xblock, offset, *(outputs if outputs is not None else self._values(self.OUTPUTS, "output")))
+        self._xblock[self._x_fresh] = 1.0
 
     # FMI 3.0 names of the same calls (pythonfmu3 calls these)
     get_float64 = get_real

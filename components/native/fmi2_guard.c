@@ -135,6 +135,27 @@ static void say_base(GuardBase *b, int status, const char *msg) {
     G->b.error_logged = 0;
 #define FINISH(fn, call) ((fmi2Status)FORWARDED(&G->b, fn, call))
 
+/* the exchange block (guard_common.h): hand its address to the adapter (after each instantiation and
+   reset: pythonfmu's reset makes a new Python object) */
+static void link_block(Guard *g) {
+    double v[2];
+    if (!link_values(&g->b, v)) return;
+    const fmi2ValueReference vr[2] = {HS_LINK_VR, HS_LINK_VR + 1};
+    int was = g->b.busy;
+    g->b.busy = 1;
+    fmi2Status s = p_fmi2SetReal(g->inner, vr, 2, v);
+    g->b.busy = was;
+    if (s <= fmi2Warning && !g->b.error_logged) link_took(&g->b);
+}
+
+/* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
+static int sync(Guard *g, const char *fn, int keep_fresh) {
+    double v[N_VARS];
+    size_t n = pending_inputs(&g->b, v, keep_fresh), m;
+    return n == 0 || FORWARDED(&g->b, fn, p_fmi2SetReal(g->inner, input_vrs(&m), n, v)) <= HS_WARNING;
+}
+#define SYNC(fn, keep_fresh) if (!sync(G, (fn), (keep_fresh))) return fmi2Error;
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -215,6 +236,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (r == fmi2OK && !g->b.error_logged) {
             p_fmi2SetDebugLogging(g->inner, fmi2True, 0, NULL);
             g->next = NULL;
+            link_block(g);
             return g;
         }
         if (r != fmi2Fatal) p_fmi2FreeInstance(g->inner);   /* after Fatal pythonfmu's objects are gone: leak it */
@@ -240,6 +262,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         destroy(g);
         return NULL;
     }
+    link_block(g);
     return g;
 }
 
@@ -273,12 +296,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fm
                                fmi2Real t1) {
     ROUTE(fmi2SetupExperiment, (c, td, tol, t0, sd, t1));
     BEGIN("fmi2SetupExperiment", MASK_SETUP_EXPERIMENT)
+    SYNC("fmi2SetupExperiment", 0)
     return FINISH("fmi2SetupExperiment", p_fmi2SetupExperiment(G->inner, td, tol, t0, sd, t1));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     ROUTE(fmi2EnterInitializationMode, (c));
     BEGIN("fmi2EnterInitializationMode", MASK_ENTER_INIT)
+    SYNC("fmi2EnterInitializationMode", 0)
     fmi2Status s = FINISH("fmi2EnterInitializationMode", p_fmi2EnterInitializationMode(G->inner));
     if (s <= fmi2Warning) G->b.state = ST_INIT;
     return s;
@@ -287,6 +312,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     ROUTE(fmi2ExitInitializationMode, (c));
     BEGIN("fmi2ExitInitializationMode", MASK_EXIT_INIT)
+    SYNC("fmi2ExitInitializationMode", 0)    /* the adapter writes its outputs into the block at the exit */
     fmi2Status s = FINISH("fmi2ExitInitializationMode", p_fmi2ExitInitializationMode(G->inner));
     if (s <= fmi2Warning) G->b.state = ST_STEP;
     return s;
@@ -295,6 +321,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 fmi2Status fmi2Terminate(fmi2Component c) {
     ROUTE(fmi2Terminate, (c));
     BEGIN("fmi2Terminate", MASK_TERMINATE)
+    SYNC("fmi2Terminate", 0)
     fmi2Status s = FINISH("fmi2Terminate", p_fmi2Terminate(G->inner));
     if (s <= fmi2Warning) G->b.state = ST_TERMINATED;
     return s;
@@ -309,11 +336,15 @@ fmi2Status fmi2Reset(fmi2Component c) {
         G->inner = fresh;
         G->b.state = ST_INSTANTIATED;
         G->b.inputs_known = 0;
+        link_block(G);
         return fmi2OK;
     }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     G->b.inputs_known = 0;
-    return FINISH("fmi2Reset", p_fmi2Reset(G->inner));
+    G->b.linked = 0;                /* inputs set into the block die with the old Python object */
+    fmi2Status s = FINISH("fmi2Reset", p_fmi2Reset(G->inner));
+    if (s <= fmi2Warning) link_block(G);
+    return s;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
@@ -322,6 +353,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!check_real_vrs(&G->b, vr, nvr, 0, "fmi2GetReal")) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     if (value == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2GetReal: the value array is NULL"); return fmi2Error; }
+    if (fast_get(&G->b, vr, nvr, value)) return fmi2OK;
+    SYNC("fmi2GetReal", 1)
     return FINISH("fmi2GetReal", p_fmi2GetReal(G->inner, vr, nvr, value));
 }
 
@@ -331,6 +364,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!check_real_vrs(&G->b, vr, nvr, 1, "fmi2SetReal")) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     if (value == NULL) { G->b.say(&G->b, HS_ERROR, "fmi2SetReal: the value array is NULL"); return fmi2Error; }
+    if (fast_set(&G->b, vr, nvr, value)) return fmi2OK;
+    SYNC("fmi2SetReal", 0)
     unsigned int cvr[N_VARS];
     double cval[N_VARS];
     long m = inputs_changed(&G->b, vr, nvr, value, cvr, cval);
@@ -372,6 +407,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
         if (!state_known(*s)) { G->b.say(&G->b, HS_ERROR, "fmi2GetFMUstate: *FMUstate is not a state of this FMU"); return fmi2Error; }
         old = (HState *)*s;
     }
+    SYNC("fmi2GetFMUstate", 1)
     fmi2FMUstate inner = NULL;
     fmi2Status r = FINISH("fmi2GetFMUstate", p_fmi2GetFMUstate(G->inner, &inner));
     if (r > fmi2Warning) return r;
@@ -393,6 +429,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     BEGIN("fmi2SetFMUstate", MASK_SET_STATE)
     if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SetFMUstate: not a state of this FMU (or freed)"); return fmi2Error; }
     HState *h = (HState *)s;
+    SYNC("fmi2SetFMUstate", 0)
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
     G->b.inputs_known = 0;
     return FINISH("fmi2SetFMUstate", p_fmi2SetFMUstate(G->inner, h->inner));
@@ -514,10 +551,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         const unsigned int *vrs = input_vrs(&n);
         double held[N_VARS];
         if (n > 0 && FINISH("fmi2DoStep", p_fmi2GetReal(G->inner, vrs, n, held)) > fmi2Warning) return fmi2Error;
-        for (size_t i = 0; i < n; i++) G->b.input[vrs[i]] = held[i];
+        for (size_t i = 0; i < n; i++) G->b.value[vrs[i]] = held[i];
         G->b.inputs_known = 1;
     }
     if (!inputs_finite(&G->b, G->iname, t)) { G->b.busy = 1; return (fmi2Status)finish(&G->b, HS_ERROR, "fmi2DoStep"); }
+    G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
     return FINISH("fmi2DoStep", p_fmi2DoStep(G->inner, t, h, noSetPrior));
 }
 

@@ -124,6 +124,27 @@ static void say_base(GuardBase *b, int status, const char *msg) {
     if (!allowed(&G->b, (mask), fn)) return fmi3Error;                                         \
     G->b.error_logged = 0;
 #define FINISH(fn, call) ((fmi3Status)FORWARDED(&G->b, fn, call))
+
+/* the exchange block (guard_common.h): hand its address to the adapter (after each instantiation and
+   reset: pythonfmu3's reset makes a new Python object) */
+static void link_block(Guard *g) {
+    double v[2];
+    if (!link_values(&g->b, v)) return;
+    const fmi3ValueReference vr[2] = {HS_LINK_VR, HS_LINK_VR + 1};
+    int was = g->b.busy;
+    g->b.busy = 1;
+    fmi3Status s = p_fmi3SetFloat64(g->inner, vr, 2, v, 2);
+    g->b.busy = was;
+    if (s <= fmi3Warning && !g->b.error_logged) link_took(&g->b);
+}
+
+/* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
+static int sync(Guard *g, const char *fn, int keep_fresh) {
+    double v[N_VARS];
+    size_t n = pending_inputs(&g->b, v, keep_fresh), m;
+    return n == 0 || FORWARDED(&g->b, fn, p_fmi3SetFloat64(g->inner, input_vrs(&m), n, v, n)) <= HS_WARNING;
+}
+#define SYNC(fn, keep_fresh) if (!sync(G, (fn), (keep_fresh))) return fmi3Error;
 #define NEED(p, fn, what)                                                                      \
     if ((p) == NULL) { G->b.say(&G->b, HS_ERROR, fn ": " what " is NULL (refused)"); return fmi3Error; }
 
@@ -206,6 +227,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         if (r == fmi3OK && !g->b.error_logged) {
             p_fmi3SetDebugLogging(g->inner, fmi3True, 0, NULL);
             g->next = NULL;
+            link_block(g);
             return g;
         }
         if (r != fmi3Fatal) p_fmi3FreeInstance(g->inner);   /* after Fatal pythonfmu3's objects are gone: leak it */
@@ -230,6 +252,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         destroy(g);
         return NULL;
     }
+    link_block(g);
     return g;
 }
 
@@ -281,6 +304,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     ROUTE(fmi3EnterInitializationMode, (instance, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
     BEGIN("fmi3EnterInitializationMode", MASK_ENTER_INIT)
+    SYNC("fmi3EnterInitializationMode", 0)
     fmi3Status s = FINISH("fmi3EnterInitializationMode",
                           p_fmi3EnterInitializationMode(G->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
     if (s > fmi3Warning) return s;
@@ -298,6 +322,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     ROUTE(fmi3ExitInitializationMode, (instance));
     BEGIN("fmi3ExitInitializationMode", MASK_EXIT_INIT)
+    SYNC("fmi3ExitInitializationMode", 0)    /* the adapter writes its outputs into the block at the exit */
     fmi3Status s = FINISH("fmi3ExitInitializationMode", p_fmi3ExitInitializationMode(G->inner));
     if (s <= fmi3Warning) G->b.state = ST_STEP;
     return s;
@@ -306,6 +331,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 fmi3Status fmi3Terminate(fmi3Instance instance) {
     ROUTE(fmi3Terminate, (instance));
     BEGIN("fmi3Terminate", MASK_TERMINATE)
+    SYNC("fmi3Terminate", 0)
     fmi3Status s = FINISH("fmi3Terminate", p_fmi3Terminate(G->inner));
     if (s <= fmi3Warning) G->b.state = ST_TERMINATED;
     return s;
@@ -321,11 +347,15 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
         G->inner = fresh;
         G->b.state = ST_INSTANTIATED;
         G->b.inputs_known = 0;
+        link_block(G);
         return fmi3OK;
     }
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     G->b.inputs_known = 0;
-    return FINISH("fmi3Reset", p_fmi3Reset(G->inner));
+    G->b.linked = 0;                /* inputs set into the block die with the old Python object */
+    fmi3Status s = FINISH("fmi3Reset", p_fmi3Reset(G->inner));
+    if (s <= fmi3Warning) link_block(G);
+    return s;
 }
 
 static int scalar_counts(Guard *g, size_t nvr, size_t nValues, const char *fn) {
@@ -343,6 +373,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (!scalar_counts(G, nValueReferences, nValues, "fmi3GetFloat64")) return fmi3Error;
     if (nValueReferences == 0) return fmi3OK;
     NEED(values, "fmi3GetFloat64", "values")
+    if (fast_get(&G->b, valueReferences, nValueReferences, values)) return fmi3OK;
+    SYNC("fmi3GetFloat64", 1)
     return FINISH("fmi3GetFloat64", p_fmi3GetFloat64(G->inner, valueReferences, nValueReferences, values, nValues));
 }
 
@@ -354,6 +386,8 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     if (!scalar_counts(G, nValueReferences, nValues, "fmi3SetFloat64")) return fmi3Error;
     if (nValueReferences == 0) return fmi3OK;
     NEED(values, "fmi3SetFloat64", "values")
+    if (fast_set(&G->b, valueReferences, nValueReferences, values)) return fmi3OK;
+    SYNC("fmi3SetFloat64", 0)
     unsigned int cvr[N_VARS];
     double cval[N_VARS];
     long m = inputs_changed(&G->b, valueReferences, nValueReferences, values, cvr, cval);
@@ -439,6 +473,7 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
         if (!state_known(*FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3GetFMUState: *FMUState is not a state of this FMU"); return fmi3Error; }
         old = (HState *)*FMUState;
     }
+    SYNC("fmi3GetFMUState", 1)
     fmi3FMUState inner = NULL;
     fmi3Status r = FINISH("fmi3GetFMUState", p_fmi3GetFMUState(G->inner, &inner));
     if (r > fmi3Warning) return r;
@@ -460,6 +495,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN("fmi3SetFMUState", MASK_SET_STATE)
     if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SetFMUState: not a state of this FMU (or freed)"); return fmi3Error; }
     HState *h = (HState *)FMUState;
+    SYNC("fmi3SetFMUState", 0)
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
     G->b.inputs_known = 0;
     return FINISH("fmi3SetFMUState", p_fmi3SetFMUState(G->inner, h->inner));
@@ -561,7 +597,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         const unsigned int *vrs = input_vrs(&n);
         double held[N_VARS];
         if (n > 0 && FINISH("fmi3DoStep", p_fmi3GetFloat64(G->inner, vrs, n, held, n)) > fmi3Warning) return fmi3Error;
-        for (size_t i = 0; i < n; i++) G->b.input[vrs[i]] = held[i];
+        for (size_t i = 0; i < n; i++) G->b.value[vrs[i]] = held[i];
         G->b.inputs_known = 1;
     }
     if (!inputs_finite(&G->b, G->iname, currentCommunicationPoint)) {
@@ -570,6 +606,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;
         return (fmi3Status)finish(&G->b, HS_ERROR, "fmi3DoStep");
     }
+    G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
     return FINISH("fmi3DoStep", p_fmi3DoStep(G->inner, currentCommunicationPoint, communicationStepSize,
                                             noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
                                             earlyReturn, lastSuccessfulTime));

@@ -87,17 +87,23 @@ static const char *const VAR_UNITS[] = HS_VAR_UNITS;
 
 
 /* ---- what both guards' instance records start with ------------------------------------------------- */
+/* the exchange block's control words after its values: inputs written that the adapter has not taken, the
+   outputs of the adapter's last step are in the block, the adapter's acknowledgement of the link call */
+enum { XW_PENDING = 0, XW_FRESH = 1, XW_ACK = 2, XW_WORDS = 3 };
 typedef struct GuardBase {
     int state;            /* one ST_ bit */
     int busy;             /* inside a call into pythonfmu(3) or the host's logger: a nested call is refused */
     int error_logged;     /* the FMU logged an error during the current call */
     int host_logging;     /* the host's loggingOn: pythonfmu(3) always logs to us, we filter */
     void (*say)(struct GuardBase *, int status, const char *msg);   /* to the host's logger, if any */
-    /* the inputs as the FMU's Python holds them (``inputs_known``; read from it at the first step after an
-       instantiation, reset or state restore, then kept by every set): checked for finite values at each step
-       here, and a set of values it already holds is not forwarded */
+    /* the exchange block, indexed by value reference, then XW_WORDS control words (see "the exchange block"
+       below).  Its inputs are those the FMU's Python holds or takes at its next step (``inputs_known``: read
+       from it at the first step after an instantiation, reset or state restore, then kept by every set):
+       checked for finite values at each step here, and a set of values it holds already is not forwarded.
+       Its outputs are those Python wrote at the end of its last step (``XW_FRESH``). */
     int inputs_known;
-    double input[N_VARS];
+    int linked;           /* the adapter took the block's address (HS_LINK_VR) and acknowledged it */
+    double value[N_VARS + XW_WORDS];
 } GuardBase;
 
 static void sayf(GuardBase *b, int status, const char *fmt, const char *a, const char *c) {
@@ -469,6 +475,7 @@ static void base_attach(GuardBase *b, int loggingOn, void (*say)(GuardBase *, in
     b->busy = 0;
     b->say = say;
     b->inputs_known = 0;
+    b->linked = 0;
 }
 
 /* ---- the inputs: finite-value check at each step, no Python work for a value that did not change ----- */
@@ -490,7 +497,7 @@ static const unsigned int *input_vrs(size_t *n) {
 static void inputs_took(GuardBase *b, const unsigned int vr[], size_t nvr, const double value[]) {
     if (!b->inputs_known) return;
     for (size_t i = 0; i < nvr; i++)
-        if (VAR_KINDS[vr[i]] == VK_INPUT) b->input[vr[i]] = value[i];
+        if (VAR_KINDS[vr[i]] == VK_INPUT) b->value[vr[i]] = value[i];
 }
 
 /* the values of a set in step mode that differ (bit for bit) from what the FMU holds, into ``cvr``/``cval``
@@ -500,11 +507,80 @@ static long inputs_changed(GuardBase *b, const unsigned int vr[], size_t nvr, co
     if (!b->inputs_known || b->state != ST_STEP || nvr > N_VARS) return -1;
     long m = 0;
     for (size_t i = 0; i < nvr; i++) {
-        if (memcmp(&b->input[vr[i]], &value[i], sizeof(double)) == 0) continue;
+        if (memcmp(&b->value[vr[i]], &value[i], sizeof(double)) == 0) continue;
         cvr[m] = vr[i];
         cval[m++] = value[i];
     }
     return m;
+}
+
+/* ---- the exchange block: inputs and outputs in step mode without a call into Python ----------------- */
+/* In step mode a host's set of inputs is written into the block and not forwarded: the adapter takes the
+   inputs from the block at the start of its step when XW_PENDING is set; at the end of a step it writes its
+   outputs there and sets XW_FRESH, and a host's get of inputs and outputs is answered from the block.  Every
+   other call into Python is preceded by a forwarded set of the pending inputs (``sync``): whatever reads the
+   inputs there (a state, a get of a parameter) sees what the host set.  One call into Python per step and
+   FMU instead of three (measured in docs/performance.md).  The adapter side: components/adapters/base.py
+   (``_link``).  HYDROSERVO_EXCHANGE=0 turns it off (every call forwarded, as before). */
+/* the value reference of the link call: a set of (block address, N_VARS) the guard makes itself after each
+   instantiation and reset; never a variable (check_real_vrs refuses it from a host) */
+#define HS_LINK_VR 2147480000u
+
+static int exchange_enabled(void) {
+    const char *env = getenv("HYDROSERVO_EXCHANGE");
+    return !(env && env[0] == '0');
+}
+
+/* the link call's values: the block's address (exact in a double below 2^53) and its length; 0 if the
+   address is not exact in a double or the exchange is off */
+static int link_values(GuardBase *b, double v[2]) {
+    uintptr_t a = (uintptr_t)b->value;
+    b->linked = 0;
+    b->value[N_VARS + XW_PENDING] = b->value[N_VARS + XW_FRESH] = b->value[N_VARS + XW_ACK] = 0.0;
+    if (!exchange_enabled() || (uint64_t)a >= ((uint64_t)1 << 53)) return 0;
+    v[0] = (double)a;
+    v[1] = (double)N_VARS;
+    return 1;
+}
+/* after the link call: the adapter wrote the block's length into XW_ACK */
+static void link_took(GuardBase *b) { b->linked = b->value[N_VARS + XW_ACK] == (double)N_VARS; }
+
+/* a get answered from the block: step mode, linked, only inputs (known) and outputs (written by the last
+   step), checked references; 1 if answered */
+static int fast_get(GuardBase *b, const unsigned int vr[], size_t nvr, double out[]) {
+    if (!b->linked || b->state != ST_STEP || b->value[N_VARS + XW_FRESH] != 1.0) return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        int k = VAR_KINDS[vr[i]];
+        if (k != VK_OUTPUT && !(k == VK_INPUT && b->inputs_known)) return 0;
+    }
+    for (size_t i = 0; i < nvr; i++) out[i] = b->value[vr[i]];
+    return 1;
+}
+
+/* a set of inputs (checked references) kept in the block for the next step: step mode, linked, inputs
+   known; 1 if kept */
+static int fast_set(GuardBase *b, const unsigned int vr[], size_t nvr, const double value[]) {
+    if (!b->linked || b->state != ST_STEP || !b->inputs_known) return 0;
+    int changed = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (memcmp(&b->value[vr[i]], &value[i], sizeof(double)) == 0) continue;
+        b->value[vr[i]] = value[i];
+        changed = 1;
+    }
+    if (changed) b->value[N_VARS + XW_PENDING] = 1.0;
+    return 1;
+}
+
+/* before a forwarded call: the inputs the adapter has not taken yet (into ``v``, their references are
+   input_vrs), their number or 0; the outputs in the block count as stale unless ``keep_fresh`` (a get) */
+static size_t pending_inputs(GuardBase *b, double v[], int keep_fresh) {
+    if (!keep_fresh) b->value[N_VARS + XW_FRESH] = 0.0;
+    if (!b->linked || b->value[N_VARS + XW_PENDING] == 0.0 || b->state == ST_BROKEN) return 0;
+    size_t n;
+    const unsigned int *vrs = input_vrs(&n);
+    for (size_t i = 0; i < n; i++) v[i] = b->value[vrs[i]];
+    b->value[N_VARS + XW_PENDING] = 0.0;
+    return n;
 }
 
 /* 1 if every input is finite; else log "<instance>: input <name> = <value> <unit> at t = <t> s is not finite"
@@ -513,7 +589,7 @@ static int inputs_finite(GuardBase *b, const char *instance, double t) {
     size_t n;
     const unsigned int *vrs = input_vrs(&n);
     for (size_t i = 0; i < n; i++) {
-        double v = b->input[vrs[i]];
+        double v = b->value[vrs[i]];
         if (isfinite(v)) continue;
         const char *name = VAR_NAMES[vrs[i]], *unit = VAR_UNITS[vrs[i]];
         size_t size = strlen(instance ? instance : "") + strlen(name) + strlen(unit) + 96;

@@ -3,7 +3,9 @@
 * :func:`test_random_legal_sequences`: a seeded script (:mod:`tests.fmu.conformance.fuzz`) of steps, input
   changes, reads, FMU-state get/set/serialise/deserialise/free, resets, re-instantiation and reloading from
   a new extraction folder runs in one child; every read's logical history is replayed on a fresh instance in
-  another child, and the outputs must be equal.  All calls must return OK.  Peak RSS (VmHWM) may grow by at
+  another child, and the outputs must be equal.  The replay runs with the guard's exchange block off
+  (``HYDROSERVO_EXCHANGE=0``: every value through a call into Python, as before the block), so every read
+  also checks the block's inputs, outputs and synchronisation against the plain calls.  All calls must return OK.  Peak RSS (VmHWM) may grow by at
   most :data:`PEAK_GROWTH_KB` from the end of the first tenth of the script to its end.
 * :func:`test_reloading_from_new_folders_does_not_grow`: load an FMU from a new folder again and again, as
   ``fmpy.simulate_fmu`` does; the resident memory (VmRSS after each load) may grow by at most
@@ -29,6 +31,8 @@ SEED = 2026
 PEAK_GROWTH_KB = 8192
 #: resident memory growth allowed per load from a new folder [kB], and loads not counted at the start
 PER_LOAD_KB, WARMUP, JUMP_SLACK_KB = 20.0, 5, 2048
+#: the replay's environment: the guard forwards every call (components/native/guard_common.h)
+REPLAY_ENV = {"HYDROSERVO_EXCHANGE": "0"}
 
 
 def fuzz_case(info, seed: int, n_ops: int) -> dict:
@@ -45,7 +49,7 @@ def check_fuzz(infos, n_ops: int) -> list[str]:
         histories = [hist for hist, _ in played[case["id"]].get("reads", [])]
         replays.append(info.case(f"replay-{case['id']}", kind="replay", histories=histories,
                                  param_sets=case["param_sets"]))
-    replayed = runner.run(replays)
+    replayed = runner.run(replays, env=REPLAY_ENV)
     failures, measured = [], []
     for info, case, rcase in zip(infos, cases, replays):
         r, rr = played[case["id"]], replayed[rcase["id"]]

@@ -114,13 +114,15 @@ def describe_all(fmu_dir: Path, workdir: Path) -> dict[tuple[int, str], FMUInfo]
     return out
 
 
-def _child(cases: list[dict]) -> tuple[list[dict], int | None, str]:
-    """Run ``cases`` in one child: (results in order, exit status or None, stderr tail)."""
+def _child(cases: list[dict], env_extra: dict | None = None) -> tuple[list[dict], int | None, str]:
+    """Run ``cases`` in one child (``env_extra``: added to its environment): (results in order, exit status
+    or None, stderr tail)."""
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as fh:
         json.dump(cases, fh)
         path = fh.name
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env["PYTHONFAULTHANDLER"] = "1"
+    env.update(env_extra or {})
     try:
         proc = subprocess.run([sys.executable, str(DRIVER), path], capture_output=True, text=True, env=env,
                               timeout=HANG_BASE + HANG_PER_CASE * len(cases), errors="replace")
@@ -154,28 +156,28 @@ def describe_rc(rc) -> str:
 WORKERS = 2
 
 
-def run(cases: list[dict], workers: int = WORKERS) -> dict[str, dict]:
+def run(cases: list[dict], workers: int = WORKERS, env: dict | None = None) -> dict[str, dict]:
     """Results by case id; a case whose process died has ``crash``; ``exit`` says how a batch whose cases
     all finished ended, if not with status 0 (the same text on each of its cases).  The cases are split into
-    ``workers`` contiguous chunks that run side by side."""
+    ``workers`` contiguous chunks that run side by side; ``env``: added to the children's environment."""
     from concurrent.futures import ThreadPoolExecutor
 
     if len(cases) < 2 * workers:
-        return _run_chunk(cases)
+        return _run_chunk(cases, env)
     size = -(-len(cases) // workers)
     chunks = [cases[i:i + size] for i in range(0, len(cases), size)]
     results: dict[str, dict] = {}
     with ThreadPoolExecutor(len(chunks)) as pool:
-        for part in pool.map(_run_chunk, chunks):
+        for part in pool.map(lambda chunk: _run_chunk(chunk, env), chunks):
             results.update(part)
     return results
 
 
-def _run_chunk(cases: list[dict]) -> dict[str, dict]:
+def _run_chunk(cases: list[dict], env: dict | None = None) -> dict[str, dict]:
     results: dict[str, dict] = {}
     pending = list(cases)
     while pending:
-        got, rc, err = _child(pending)
+        got, rc, err = _child(pending, env)
         for r in got:
             results[r["id"]] = r
         done = {r["id"] for r in got}
@@ -187,7 +189,7 @@ def _run_chunk(cases: list[dict]) -> dict[str, dict]:
             break
         culprit, rest = rest[0], rest[1:]
         if culprit is not pending[0]:   # others ran before it: does it crash by itself?
-            alone, rc1, err1 = _child([culprit])
+            alone, rc1, err1 = _child([culprit], env)
             if alone and rc1 == 0:
                 results[culprit["id"]] = dict(alone[0], crash=f"{describe_rc(rc)} in a batch, after other "
                                                               f"cases (alone it passed): {err}")

@@ -1,0 +1,123 @@
+"""The guard's exchange block (components/native/guard_common.h, "the exchange block") against the plain calls.
+
+In step mode the guard keeps the inputs a host sets in a block shared with the adapter and answers gets of
+inputs and outputs from it; the adapter takes pending inputs at its next step and writes its outputs there.
+Every other call into Python first forwards the pending inputs.  Here two instances of each FMU in one process
+play the same seeded sequence -- input changes, steps, reads of outputs, inputs and parameters, FMU states
+taken and restored between a set and a step, resets, terminate -- one with the block (the default) and one
+with ``HYDROSERVO_EXCHANGE=0`` (every value through a call into Python, the code before the block); every read
+must be equal to the bit.
+"""
+from __future__ import annotations
+
+import os
+import random
+import zlib
+
+import pytest
+
+from tests.fmu.fmu_inputs import INPUTS
+from tests.fmu.slaves import calls, enter_initialization, instantiate, open_slave
+
+FMUS_WITH_INPUTS = [name for name, inputs in INPUTS.items() if inputs]
+STEP = 1e-4
+
+
+def _start(edition, name, instance, exchange: bool):
+    os.environ["HYDROSERVO_EXCHANGE"] = "1" if exchange else "0"     # read by the guard at instantiation
+    try:
+        s, vr = open_slave(edition.dir, name, instance)
+        instantiate(s)
+    finally:
+        os.environ.pop("HYDROSERVO_EXCHANGE", None)
+    enter_initialization(s)
+    s.exitInitializationMode()
+    return s, vr
+
+
+def _script(seed: int, n_ops: int) -> list[tuple]:
+    rng = random.Random(seed)
+    ops = []
+    for _ in range(n_ops):
+        ops.append(rng.choices(["step", "inputs", "read", "read_inputs", "read_param", "get_state", "set_state",
+                                "reset", "steps"], weights=[6, 5, 4, 1, 0.5, 1, 1, 0.3, 1])[0])
+    return [(op, rng.random()) for op in ops]
+
+
+def _play(s, vr, name, script) -> list:
+    c = calls(s)
+    md_inputs = INPUTS[name]
+    in_vrs = [vr[k] for k in md_inputs]
+    outs = [vr[n] for n in sorted(_outputs(s))]
+    params = _params(s)
+    t, reads, state = 0.0, [], None
+
+    def init():
+        enter_initialization(s)
+        s.exitInitializationMode()
+
+    for op, x in script:
+        if op == "step":
+            s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+            t += STEP
+        elif op == "steps":
+            for _ in range(5):
+                s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+                t += STEP
+        elif op == "inputs":      # some inputs, scaled (a value set twice is no change)
+            k = max(1, int(x * len(in_vrs)) + 1)
+            c.set(in_vrs[:k], [v * (0.5 + x) for v in list(md_inputs.values())[:k]])
+        elif op == "read":
+            reads.append(("out", list(c.get(outs))))
+        elif op == "read_inputs":
+            reads.append(("in", list(c.get(in_vrs))))
+        elif op == "read_param" and params:
+            reads.append(("par", list(c.get(params[:2] + outs[:1]))))
+        elif op == "get_state":
+            if state is not None:
+                c.free_state(state[0])
+            state = (c.get_state(), t)
+        elif op == "set_state" and state is not None:
+            c.set_state(state[0])
+            t = state[1]
+        elif op == "reset":
+            if state is not None:
+                c.free_state(state[0])
+                state = None
+            s.reset()
+            init()
+            t = 0.0
+    reads.append(("out", list(c.get(outs))))
+    s.terminate()
+    reads.append(("after_terminate", list(c.get(in_vrs + outs))))
+    return reads
+
+
+def _outputs(s):
+    from fmpy import read_model_description
+
+    md = read_model_description(s.unzipDirectory)
+    return {v.name for v in md.modelVariables if v.causality == "output"}
+
+
+def _params(s):
+    from fmpy import read_model_description
+
+    md = read_model_description(s.unzipDirectory)
+    return [v.valueReference for v in md.modelVariables if v.causality == "parameter"]
+
+
+@pytest.mark.parametrize("name", FMUS_WITH_INPUTS)
+def test_the_exchange_block_reads_what_the_plain_calls_read(edition, name):
+    script = _script(zlib.crc32(name.encode()) + edition.fmi, 160)
+    fast, vr = _start(edition, name, "exchange_on", True)
+    plain, _ = _start(edition, name, "exchange_off", False)
+    try:
+        got, want = _play(fast, vr, name, script), _play(plain, vr, name, script)
+    finally:
+        fast.freeInstance()
+        plain.freeInstance()
+    assert len(got) == len(want)
+    for k, (g, w) in enumerate(zip(got, want)):
+        assert g == w, f"{name} FMI {edition.fmi}.0: read {k} ({g[0]}) differs: {g[1][:4]} vs {w[1][:4]}"
+    assert sum(kind == "out" for kind, _ in got) > 20
