@@ -77,13 +77,13 @@ class RotationalLoad:
                 f"rotational_load.step_off = {params.step_off:g} s is before step_on = {params.step_on:g} s")
         self.params = params
         self.j, self.b = params.inertia, params.damping
+        # the step's switching instants (TIME_TOLERANCE early: an instant on the exchange grid switches there)
+        self._on, self._off = params.step_on - TIME_TOLERANCE, params.step_off - TIME_TOLERANCE
+        self._step_torque, self._base_torque = params.step_torque, params.base_torque
 
     def profile(self, t: float) -> float:
         """Step-profile torque [N*m]: ``T_step`` on ``[t_on, t_off)``, else ``T_base``."""
-        p = self.params
-        if p.step_on - TIME_TOLERANCE <= t < p.step_off - TIME_TOLERANCE:
-            return p.step_torque
-        return p.base_torque
+        return self._step_torque if self._on <= t < self._off else self._base_torque
 
     def torque(self, t: float, omega: float, t_ext: float = 0.0) -> float:
         """Load torque [N*m] opposing positive rotation, Kim & Chang eq. (4)."""

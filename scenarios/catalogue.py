@@ -265,9 +265,15 @@ def settable(scenario: Scenario) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = None) -> ResolvedScenario:
-    """Apply overrides (named parameters, experiment keys, ``instance.parameter``)."""
-    scenario = load_scenario(name) if isinstance(name, str) else copy.deepcopy(name)
+def resolve_scenario(name: str | Scenario, overrides: dict[str, Any] | None = None,
+                     copy_scenario: bool = True) -> ResolvedScenario:
+    """Apply overrides (named parameters, experiment keys, ``instance.parameter``) to a scenario: a name or
+    the path of an experiment file (read by :func:`load_scenario`), or a :class:`Scenario`, copied first
+    unless ``copy_scenario`` is false (the caller's own copy, which the overrides then change)."""
+    if isinstance(name, str):
+        scenario = load_scenario(name)
+    else:
+        scenario = copy.deepcopy(name) if copy_scenario else name
     values = {p.name: p.default for p in scenario.parameters.values()}
     coupling = "interface_jacobian"
     e = scenario.experiment

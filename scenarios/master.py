@@ -375,7 +375,9 @@ class Master:
             if compiled is not None:
                 # the compiled loop, a stretch of steps per call (whole rows: a stop lands on a row's time)
                 loop = CompiledSteps(compiled, self, vals, rec_slots, grid)
-                stretch = every * max(1, min(256, n_steps // 100) // every)
+                # with a progress bar about a hundredth of the run per call; without, about 256 steps (the
+                # stop flag is polled between calls: a few milliseconds): a short run is one or two calls
+                stretch = every * max(1, (min(256, n_steps // 100) if progress is not None else 256) // every)
                 n = 0
                 while n < n_steps:
                     if stop is not None and stop.pressed:

@@ -3,9 +3,9 @@ import numpy as np
 
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .ports import orifice_fields
+from .ports import chamber_port
 from ..cylinder import SPECS, DoubleActingCylinder
-from ..interfaces import FlowPort, TranslationalLoadPort, evaluation_offset
+from ..interfaces import TranslationalLoadPort, evaluation_offset
 
 
 class Cylinder(Fmi2Slave):
@@ -32,8 +32,8 @@ class Cylinder(Fmi2Slave):
         self.dpA_dt, self.dpB_dt = self.physics.pressure_rates(self.x, h, *(ports or self._ports(tau_q, tau_f)))
 
     def _ports(self, tau_q: float = 0.0, tau_f: float = 0.0):
-        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
-        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
+        qa = chamber_port(self, "A", tau_q)
+        qb = chamber_port(self, "B", tau_q)
         load = TranslationalLoadPort(self.F_load, self.k_load, self.b_load, self.m_load, self.y_lin, self.v_lin,
                                      self.dF_dt, tau_f)
         return qa, qb, load

@@ -1,9 +1,9 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .ports import orifice_fields
+from .ports import chamber_port
 from ..gear_motor import SPECS, GearMotor as Physics
-from ..interfaces import FlowPort, RotationalLoadPort, evaluation_offset
+from ..interfaces import RotationalLoadPort, evaluation_offset
 
 
 class GearMotor(Fmi2Slave):
@@ -21,8 +21,8 @@ class GearMotor(Fmi2Slave):
         self._publish(self.physics.derivative_function(*self._ports()))
 
     def _ports(self, tau_q: float = 0.0):
-        qa = FlowPort(self.Q_A, self.dQA_dpA, self.p_A_lin, self.dQA_dt, tau_q, **orifice_fields(self, "A"))
-        qb = FlowPort(self.Q_B, self.dQB_dpB, self.p_B_lin, self.dQB_dt, tau_q, **orifice_fields(self, "B"))
+        qa = chamber_port(self, "A", tau_q)
+        qb = chamber_port(self, "B", tau_q)
         return qa, qb, RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
 
     def _publish(self, f, h: float = 0.0):

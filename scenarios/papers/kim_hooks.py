@@ -16,6 +16,8 @@ import numpy as np
 #: the derived columns, their units and their labels in the plot
 DERIVED = {"itae.omega": ("rad/s", "ITAE (continuous)"), "ideal.omega": ("rad/s", "design on exact model")}
 SPEED = "motor.omega"
+#: (controller parameters, time grid) -> the ITAE and ideal responses to a unit reference step
+_UNIT_RESPONSES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 
 def itae_response(t: np.ndarray, reference: float, omega: float) -> np.ndarray:
@@ -48,8 +50,17 @@ def derived(resolved, result):
     for n in sig.dtype.names:
         out[n] = sig[n]
     r = resolved.values["reference"]
-    out["itae.omega"] = itae_response(sig["time"], r, params.omega_c)
-    out["ideal.omega"] = ideal_response(StateFeedback(params), r, sig["time"])
+    # both responses start at rest and are linear in the reference: one unit response per controller and
+    # time grid, scaled (a sweep over the reference computes them once, not per run)
+    key = (tuple(params.items()), sig["time"].tobytes())
+    unit = _UNIT_RESPONSES.get(key)
+    if unit is None:
+        if len(_UNIT_RESPONSES) >= 16:
+            _UNIT_RESPONSES.clear()
+        unit = _UNIT_RESPONSES[key] = (itae_response(sig["time"], 1.0, params.omega_c),
+                                       ideal_response(StateFeedback(params), 1.0, sig["time"]))
+    out["itae.omega"] = r * unit[0]
+    out["ideal.omega"] = r * unit[1]
     result.signals = out
     result.units.update({n: unit for n, (unit, _) in DERIVED.items()})
     return result

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import pickle
 import time
 from pathlib import Path
 from typing import Any
@@ -72,8 +73,9 @@ def _rss_mb() -> float:
         return 0.0
 
 
-def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
-    """One run, tried ``1 + RETRIES_PER_RUN`` times: ``{"record": ..., "csv": text, "meta": dict}``."""
+def run_one(name: str, settings: dict[str, Any], fmu_dir: Path, scenario: bytes | None = None) -> dict:
+    """One run, tried ``1 + RETRIES_PER_RUN`` times: ``{"record": ..., "csv": text, "meta": dict}``.
+    ``scenario``: the scenario ``name`` pickled, read once for a batch of runs (else it is loaded here)."""
     from ..catalogue import resolve_scenario
     from ..run import csv_text, csv_meta, simulate
 
@@ -82,7 +84,10 @@ def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
     for attempt in range(1, RETRIES_PER_RUN + 2):
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
-            resolved = resolve_scenario(name, settings)
+            if scenario is not None:
+                resolved = resolve_scenario(pickle.loads(scenario), settings, copy_scenario=False)
+            else:
+                resolved = resolve_scenario(name, settings)
             result = simulate(resolved, fmu_dir)
             if result.error:
                 raise RuntimeError(result.error)
@@ -101,6 +106,12 @@ def run_one(name: str, settings: dict[str, Any], fmu_dir: Path) -> dict:
 def run_batch(name: str, batch: list[dict[str, Any]], blobs: dict[str, bytes]) -> dict:
     """Run several points on a worker with the client's FMUs; return every run's record and signals and
     the worker's pid and RSS.  Writes nothing but the local FMU cache."""
+    from ..catalogue import load_scenario
+
     fmu_dir = local_fmu_dir(blobs)
-    results = [run_one(name, settings, fmu_dir) for settings in batch]
+    try:        # read once for the batch (a file check per run was a twentieth of a short run)
+        scenario = pickle.dumps(load_scenario(name), pickle.HIGHEST_PROTOCOL)
+    except Exception:                        # noqa: BLE001 -- each run reports it as its own failure
+        scenario = None
+    results = [run_one(name, settings, fmu_dir, scenario) for settings in batch]
     return dict(results=results, worker=dict(pid=os.getpid(), rss_mb=_rss_mb()))
