@@ -180,6 +180,26 @@ GUARD_KINDS = {"parameter": 1, "input": 2, "output": 3, "independent": 4, "local
 GUARD_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", "-Wl,-Bsymbolic")
 
 
+KERNELS_SOURCE = ROOT / "components" / "native" / "kernels.c"
+#: the kernels give the Python forms' floats to the bit: IEEE arithmetic as written, no fused multiply-adds
+KERNEL_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-fno-fast-math")
+
+
+def compile_kernels(out: Path) -> Path | None:
+    """Compile components/native/kernels.c into ``out`` (the adapters' compiled physics kernels); None where
+    there is no C compiler (the adapters then step the Python forms).  GuardBuildError if it fails."""
+    import subprocess
+
+    cc = find_compiler()
+    if cc is None:
+        return None
+    proc = subprocess.run([cc, *KERNEL_CFLAGS, "-o", str(out), str(KERNELS_SOURCE), "-lm"], capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        raise GuardBuildError(f"compiling {KERNELS_SOURCE.name} failed: {proc.stderr.strip()[:2000]}")
+    return out
+
+
 class GuardBuildError(RuntimeError):
     """The C guard layer could not be compiled (and ``--unguarded`` was not given)."""
 
@@ -400,6 +420,9 @@ def bundle_package(workdir: Path, guarded: bool, fmi: int = 2) -> tuple[str, Pat
     shutil.copytree(ROOT / "components", staging, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "native"))
     if guarded:
         (staging / GUARD_MARKER).write_text(f"fmi{fmi}_guard.c is in front of pythonfmu's library\n")
+        from components.adapters.kernels import KERNELS_FILE
+
+        compile_kernels(staging / KERNELS_FILE)   # beside the markers: the package root
     if fmi == 3:
         (staging / FMI3_MARKER).write_text("FMI 3.0 build: the adapters derive from _pythonfmu3\n")
     files = {p.relative_to(staging).as_posix(): p.read_bytes() for p in staging.rglob("*") if p.is_file()}

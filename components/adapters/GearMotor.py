@@ -1,9 +1,15 @@
 """FMU adapter: gear motor (Kim & Chang 1992) -- physics in components.gear_motor."""
+import operator
+
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .ports import chamber_port
+from .kernels import GearMotorKernel, library
+from .ports import chamber_port, port_fields
 from ..gear_motor import SPECS, GearMotor as Physics
 from ..interfaces import RotationalLoadPort, evaluation_offset
+
+#: the rotational load port's inputs, in RotationalLoadPort's field order
+_LOAD_FIELDS = operator.attrgetter("T_L", "b_load", "J_load", "omega_lin")
 
 
 class GearMotor(Fmi2Slave):
@@ -23,19 +29,34 @@ class GearMotor(Fmi2Slave):
     def _ports(self, tau_q: float = 0.0):
         qa = chamber_port(self, "A", tau_q)
         qb = chamber_port(self, "B", tau_q)
-        return qa, qb, RotationalLoadPort(self.T_L, self.b_load, self.J_load, self.omega_lin)
+        return qa, qb, RotationalLoadPort(*_LOAD_FIELDS(self))
 
     def _publish(self, f, h: float = 0.0):
         """Outputs of the state; ``dpA_dt``, ``dpB_dt`` from ``f`` (the step's derivative function) at its end."""
+        _, dpa, dpb = f(self.x[0], self.x[1], self.x[2], h)
+        self._outputs(dpa, dpb)
+
+    def _outputs(self, dpa: float, dpb: float):
         self.omega, self.p_A, self.p_B, self.theta = self.x
         self.p_L = self.p_A - self.p_B
         self.torque = self.physics.dm * self.p_L
-        _, self.dpA_dt, self.dpB_dt = f(self.x[0], self.x[1], self.x[2], h)
+        self.dpA_dt, self.dpB_dt = dpa, dpb
 
     def advance(self, t, h):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
-        ports = self._ports(evaluation_offset(self.t_Q, t, h))
+        tau_q = evaluation_offset(self.t_Q, t, h)
+        kernel = self.__dict__.get("_kernel")
+        if kernel is None or (kernel and kernel.physics is not self.physics):  # physics built anew (a restore)
+            lib = library()
+            kernel = self._kernel = GearMotorKernel(lib, self.physics) if lib is not None else False
+        if kernel:      # the compiled form of the steps below (components/native/kernels.c), the same floats
+            done = kernel.step(h, tau_q, self.x, port_fields(self, "A"), port_fields(self, "B"), _LOAD_FIELDS(self))
+            if done is not None:
+                self.x, dpa, dpb = done
+                self._outputs(dpa, dpb)
+                return
+        ports = self._ports(tau_q)
         f = self.physics.derivative_function(*ports)
         self.x = self.physics.step(self.x, h, *ports, f=f)
         self._publish(f, h)

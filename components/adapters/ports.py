@@ -27,6 +27,11 @@ def publish_orifice(slave, port: FlowPort, suffix: str = "", shared: bool = True
         slave.pS, slave.pT, slave.p_tr, slave.orifice = port.p_s, port.p_t, port.p_tr, port.orifice
 
 
+def port_fields(slave, suffix: str) -> tuple:
+    """The inputs of chamber port ``suffix`` of ``slave`` in FlowPort's field order, ``tau_lin`` left out."""
+    return _PORT_FIELDS[suffix](slave)
+
+
 def chamber_port(slave, suffix: str, tau_lin: float) -> FlowPort:
     """The :class:`FlowPort` of chamber ``suffix`` (``"A"`` or ``"B"``) from the inputs of ``slave``: its
     linear fields ``Q``, ``dQ/dp``, ``p_lin``, ``dQ/dt``, the flow's evaluation offset ``tau_lin`` into the

@@ -1,0 +1,68 @@
+"""The compiled kernels of ``components/native/kernels.c`` for the adapters.
+
+``build_fmus.py`` compiles that file into each FMU's package as :data:`KERNELS_FILE`; an adapter steps its
+physics with a kernel when the file is there and with the plain Python form of :mod:`components` when it is
+not (a build without a C compiler, not Linux, ``HYDROSERVO_KERNELS=0``) or when the kernel declines a step
+(the Python form then raises with its own message).  A kernel gives the Python form's floats to the last bit
+(tests/physics/kernels_test.py).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import struct
+
+from ..gear_motor import RK4_STEP_LIMIT
+from ..integrators import MAX_SUBSTEPS
+
+#: the compiled kernels in an FMU's package
+KERNELS_FILE = "kernels.so"
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_LIBS: dict[str, ctypes.CDLL | None] = {}
+_DOUBLES = ctypes.POINTER(ctypes.c_double)
+
+#: hs_gear_motor_step's inputs (kernels.c: I_COUNT) and outputs (O_COUNT)
+MOTOR_INPUTS, MOTOR_OUTPUTS = 2 + 4 + 12 + 12 + 4, 7
+
+
+def library(path: str | None = None) -> ctypes.CDLL | None:
+    """The kernels of this package (or of ``path``), loaded once; None if absent or switched off."""
+    path = path or os.path.join(_PACKAGE_DIR, KERNELS_FILE)
+    if os.environ.get("HYDROSERVO_KERNELS", "") == "0":
+        return None
+    if path not in _LIBS:
+        lib = None
+        if os.path.exists(path):
+            try:
+                lib = ctypes.CDLL(path)
+                fn = lib.hs_gear_motor_step
+                fn.restype, fn.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES, _DOUBLES]
+            except (OSError, AttributeError):
+                lib = None
+        _LIBS[path] = lib
+    return _LIBS[path]
+
+
+class GearMotorKernel:
+    """``hs_gear_motor_step`` for one :class:`components.gear_motor.GearMotor`: its constants packed once, the
+    step's inputs packed into one buffer per call."""
+
+    def __init__(self, lib: ctypes.CDLL, physics):
+        self.physics = physics
+        m = physics
+        constants = (m.dm, m.kp, m.kc, m.jm, m.b0, m.b1, m.b2, m.tc, m.ws, m.c0, m.c1, m.n, m.pr, m.h_max,
+                     RK4_STEP_LIMIT, float(MAX_SUBSTEPS))
+        self.constants = (ctypes.c_double * len(constants))(*constants)
+        self.inputs = (ctypes.c_double * MOTOR_INPUTS)()
+        self.outputs = (ctypes.c_double * MOTOR_OUTPUTS)()
+        self.pack = struct.Struct(f"={MOTOR_INPUTS}d").pack_into
+        self.fn = lib.hs_gear_motor_step
+
+    def step(self, h: float, tau_lin: float, x, port_a: tuple, port_b: tuple, load: tuple):
+        """``(state, dp_A/dt, dp_B/dt)`` after a step of ``h`` (ports as FlowPort's fields without
+        ``tau_lin``, the load as RotationalLoadPort's), or None: the Python form must take this step."""
+        self.pack(self.inputs, 0, h, tau_lin, *x, *port_a, *port_b, *load)
+        if self.fn(self.constants, self.inputs, self.outputs) != 0:
+            return None
+        w, pa, pb, th, dpa, dpb, _ = self.outputs
+        return [w, pa, pb, th], dpa, dpb

@@ -1,0 +1,78 @@
+"""The compiled kernels (components/native/kernels.c) against the plain Python forms, to the last bit.
+
+The kernel is compiled here as build_fmus.py compiles it into every FMU; each case draws a random state,
+ports (both in orifice form, both linear, one of each; edges opening and closing within the step) and load,
+steps the Python form (``GearMotor.step`` and the adapter's end-of-step pressure rates) and the kernel, and
+every float must be equal.  A step beyond the sub-step limit is declined by the kernel (the Python form raises).
+"""
+from __future__ import annotations
+
+import random
+import struct
+
+import pytest
+
+from components.adapters.kernels import GearMotorKernel, library
+from components.gear_motor import GearMotor, default_parameters
+from components.integrators import SubstepLimitError
+from components.interfaces import FlowPort, RotationalLoadPort
+
+build_fmus = pytest.importorskip("build_fmus")
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    if build_fmus.find_compiler() is None:
+        pytest.skip("no C compiler")
+    out = build_fmus.compile_kernels(tmp_path_factory.mktemp("kernels") / "kernels.so")
+    return library(str(out))
+
+
+def _port(rng: random.Random, orifice: bool, tau: float) -> FlowPort:
+    k = rng.uniform(-2e-8, 2e-8)
+    return FlowPort(q=rng.uniform(-2e-4, 2e-4), dq_dp=-rng.uniform(0, 1e-10), p_lin=rng.uniform(0, 7e6),
+                    dq_dt=rng.uniform(-0.5, 0.5), tau_lin=tau, k_s=k, dks_dt=rng.uniform(-1e-4, 1e-4),
+                    p_s=7e6, k_t=-k, dkt_dt=rng.uniform(-1e-4, 1e-4), p_t=rng.choice([0.0, 2e5]),
+                    p_tr=rng.choice([1e4, 5e4]), orifice=1.0 if orifice else 0.0)
+
+
+def _fields(q: FlowPort) -> tuple:
+    return (q.q, q.dq_dp, q.p_lin, q.dq_dt, q.k_s, q.dks_dt, q.p_s, q.k_t, q.dkt_dt, q.p_t, q.p_tr, q.orifice)
+
+
+def _bits(values) -> bytes:
+    return struct.pack(f"{len(values)}d", *values)
+
+
+@pytest.mark.parametrize("forms", [(True, True), (False, False), (True, False), (False, True)])
+def test_gear_motor_kernel_gives_the_python_floats(lib, forms):
+    rng = random.Random(hash(forms) & 0xFFFF)
+    for case in range(300):
+        tc = rng.choice([0.0, 0.117])
+        motor = GearMotor(default_parameters(coulomb_friction=tc, max_internal_step=rng.choice([1e-4, 2e-5])))
+        kernel = GearMotorKernel(lib, motor)
+        h = rng.choice([1e-4, 5e-5, 1e-3])
+        tau = rng.choice([0.0, h, 0.3 * h])
+        x = [rng.uniform(-80, 80), rng.uniform(0, 7e6), rng.uniform(0, 7e6), rng.uniform(-3, 3)]
+        qa, qb = _port(rng, forms[0], tau), _port(rng, forms[1], tau)
+        load = RotationalLoadPort(rng.uniform(-2, 2), rng.uniform(0, 0.01), rng.uniform(0, 0.02), rng.uniform(-80, 80))
+        f = motor.derivative_function(qa, qb, load)
+        want_x = motor.step(x, h, qa, qb, load, f=f)
+        _, dpa, dpb = f(want_x[0], want_x[1], want_x[2], h)
+        got = kernel.step(h, tau, x, _fields(qa), _fields(qb), (load.torque, load.damping, load.inertia,
+                                                                   load.omega_lin))
+        assert got is not None
+        got_x, got_dpa, got_dpb = got
+        assert _bits(got_x + [got_dpa, got_dpb]) == _bits(want_x + [dpa, dpb]), \
+            f"case {case}: {got_x + [got_dpa, got_dpb]} vs {want_x + [dpa, dpb]}"
+
+
+def test_gear_motor_kernel_declines_a_step_beyond_the_substep_limit(lib):
+    motor = GearMotor(default_parameters(max_internal_step=1e-9))
+    kernel = GearMotorKernel(lib, motor)
+    rng = random.Random(1)
+    qa, qb = _port(rng, True, 0.0), _port(rng, True, 0.0)
+    load = RotationalLoadPort(0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(SubstepLimitError):
+        motor.step([0.0, 3e6, 3e6, 0.0], 1.0, qa, qb, load)
+    assert kernel.step(1.0, 0.0, [0.0, 3e6, 3e6, 0.0], _fields(qa), _fields(qb), (0.0, 0.0, 0.0, 0.0)) is None
