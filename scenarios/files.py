@@ -107,6 +107,33 @@ def write_text(path: Path, text: str, sync: bool = True) -> None:
     os.replace(tmp, path)
 
 
+def write_bytes(path: str, data: bytes, sync: bool = True) -> None:
+    """``path`` (a string) with ``data``, complete or not at all: :func:`write_text` in plain system calls, for
+    the small files a sweep's client writes for every run (pathlib and a text layer were half its time)."""
+    head, name = os.path.split(path)
+    tmp = os.path.join(head, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        _env_fault(Path(path))
+        if BEFORE_WRITE is not None:
+            BEFORE_WRITE(Path(path))
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            view, done = memoryview(data), 0
+            while done < len(data):
+                done += os.write(fd, view[done:])
+            if sync and FSYNC:
+                os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except OSError as exc:
+        _remove(tmp)
+        raise WriteError(exc.errno, exc.strerror or str(exc), path) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
 def write_with(path: Path, write: Callable[[Path], None]) -> None:
     """``path`` written by ``write(tmp)`` (a savefig, a parquet writer), complete or not at all."""
     path = Path(path)

@@ -207,7 +207,10 @@ class RecordWriter:
     def __init__(self, out: Path, study: str = ""):
         self.runs = Path(out) / "runs"
         self.runs.mkdir(parents=True, exist_ok=True)
+        self._runs = str(self.runs)
         self.study = study
+        #: the ids with a ``.failed.json`` file (removed when the run succeeds), read once from the folder
+        self.failed = {f[:-len(".failed.json")] for f in os.listdir(self._runs) if f.endswith(".failed.json")}
         self.jsonl_path = Path(out) / "index.jsonl"
         self.fd = os.open(self.jsonl_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
 
@@ -220,18 +223,22 @@ class RecordWriter:
         # the client's time is taken from the workers on a small machine); the record's text goes to both
         # its file and the index
         text = json.dumps(rec, default=float)
+        stem = os.path.join(self._runs, rid)
         if rec["status"] == "ok":
             # one fsync per run, the record's (3 cost 2.8 ms of the client's time per run here); the signals are
             # checked for on resume, so an OS crash that loses them reruns the run
-            files.write_text(self.runs / f"{rid}.csv", res["csv"], sync=False)
-            files.write_text(self.runs / f"{rid}.meta.json", json.dumps(res["meta"], default=float), sync=False)
-            files.write_text(self.runs / f"{rid}.json", text)      # last: a run counts as done from here
-            try:
-                (self.runs / f"{rid}.failed.json").unlink()      # an earlier failure of the same run
-            except FileNotFoundError:
-                pass
+            files.write_bytes(stem + ".csv", res["csv"].encode(), sync=False)
+            files.write_bytes(stem + ".meta.json", json.dumps(res["meta"], default=float).encode(), sync=False)
+            files.write_bytes(stem + ".json", text.encode())      # last: a run counts as done from here
+            if rid in self.failed:
+                try:
+                    os.unlink(stem + ".failed.json")            # an earlier failure of the same run
+                except FileNotFoundError:
+                    pass
+                self.failed.discard(rid)
         else:
-            files.write_text(self.runs / f"{rid}.failed.json", text)
+            files.write_bytes(stem + ".failed.json", text.encode())
+            self.failed.add(rid)
         files.append_line(self.fd, text, self.jsonl_path)
         return rec
 
