@@ -14,6 +14,7 @@ import struct
 
 from ..gear_motor import RK4_STEP_LIMIT
 from ..integrators import MAX_SUBSTEPS
+from ..servovalve import SQRT2
 
 #: the compiled kernels in an FMU's package
 KERNELS_FILE = "kernels.so"
@@ -35,8 +36,9 @@ def library(path: str | None = None) -> ctypes.CDLL | None:
         if os.path.exists(path):
             try:
                 lib = ctypes.CDLL(path)
-                fn = lib.hs_gear_motor_step
-                fn.restype, fn.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES, _DOUBLES]
+                for name in ("hs_gear_motor_step", "hs_servovalve_step"):
+                    fn = getattr(lib, name)
+                    fn.restype, fn.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES, _DOUBLES]
             except (OSError, AttributeError):
                 lib = None
         _LIBS[path] = lib
@@ -66,3 +68,29 @@ class GearMotorKernel:
             return None
         w, pa, pb, th, dpa, dpb, _ = self.outputs
         return [w, pa, pb, th], dpa, dpb
+
+
+class ServovalveKernel:
+    """``hs_servovalve_step`` for one :class:`components.servovalve.Servovalve`: the spool's step and the ports
+    at the new spool, as the adapter publishes them (:data:`NAMES`: the adapter's attributes, in order)."""
+
+    NAMES = ("spool", "x_v", "Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L",
+             "kSA", "dkSA_dt", "kTA", "dkTA_dt", "pS", "pT", "p_tr", "orifice", "kSB", "dkSB_dt", "kTB", "dkTB_dt")
+
+    def __init__(self, lib: ctypes.CDLL, physics):
+        self.physics = physics
+        v = physics
+        constants = (v.tau, v.kvc, v.c, v.ps, v.pt, v.p_tr_edge, SQRT2)
+        self.constants = (ctypes.c_double * len(constants))(*constants)
+        self.inputs = (ctypes.c_double * 6)()
+        self.outputs = (ctypes.c_double * len(self.NAMES))()
+        self.pack = struct.Struct("=6d").pack_into
+        self.unpack = struct.Struct(f"={len(self.NAMES)}d").unpack_from
+        self.fn = lib.hs_servovalve_step
+
+    def step(self, spool: float, u: float, du_dt: float, h: float, p_a: float, p_b: float):
+        """The adapter's attributes after a step of ``h`` from ``spool`` (``t_Q`` apart), as (name, value)
+        pairs."""
+        self.pack(self.inputs, 0, spool, u, du_dt, h, p_a, p_b)
+        self.fn(self.constants, self.inputs, self.outputs)
+        return zip(self.NAMES, self.unpack(self.outputs))

@@ -10,6 +10,7 @@
  *
  * hs_gear_motor_step -- components/gear_motor.py, GearMotor.step (RK4 sub-steps under the stiffness bound of
  * stiffness_estimate) and the pressure rates at the step's end that the adapter publishes.
+ * hs_servovalve_step -- components/servovalve.py, the spool's exact step and the work ports' two forms.
  */
 #include <math.h>
 
@@ -141,5 +142,56 @@ int hs_gear_motor_step(const double *c, const double *in, double *out) {
     double dw;
     rhs(&m, w, pa, pb, h, &dw, &out[O_DPA], &out[O_DPB]);   /* GearMotor adapter's _publish: f at tau = h */
     out[O_N] = (double)ns;
+    return 0;
+}
+
+/*
+ * hs_servovalve_step -- components/servovalve.py, Servovalve.spool_step then Servovalve.ports at the new spool,
+ * as the adapter publishes them (components/adapters/Servovalve.py, _publish).
+ */
+/* the valve's constants (Servovalve.__init__) and the step's inputs */
+enum { V_TAU, V_KVC, V_C, V_PS, V_PT, V_PTR_EDGE, V_SQRT2, V_COUNT };
+enum { VI_SPOOL, VI_U, VI_DU_DT, VI_H, VI_PA, VI_PB, VI_COUNT };
+/* the outputs, in ServovalveKernel.NAMES order (components/adapters/kernels.py) */
+enum { VO_SPOOL, VO_XV, VO_QA, VO_QB, VO_SA, VO_SB, VO_PA_LIN, VO_PB_LIN, VO_DQA_DT, VO_DQB_DT, VO_QL,
+       VO_KSA, VO_DKSA, VO_KTA, VO_DKTA, VO_PS, VO_PT, VO_PTR, VO_ORIFICE, VO_KSB, VO_DKSB, VO_KTB, VO_DKTB,
+       VO_COUNT };
+
+/* hydraulics.orifice_flow with coefficient 1.0 */
+static void orifice_unit(double dp, double ptr, double *q, double *dq) {
+    double s = dp * dp + ptr * ptr;
+    double r = pow(s, -0.25);
+    *q = 1.0 * dp * r;
+    *dq = 1.0 * (0.5 * dp * dp + ptr * ptr) * r / s;
+}
+
+int hs_servovalve_step(const double *c, const double *in, double *out) {
+    double tau = c[V_TAU], kvc = c[V_KVC], ps = c[V_PS], pt = c[V_PT], ptr = c[V_PTR_EDGE];
+    double x_v = in[VI_SPOOL], u = in[VI_U], du_dt = in[VI_DU_DT], h = in[VI_H], p_a = in[VI_PA], p_b = in[VI_PB];
+    /* spool_step */
+    double a = exp(-h / tau);
+    x_v = a * x_v + (1.0 - a) * kvc * u + kvc * du_dt * (h - tau * (1.0 - a));
+    /* ports */
+    double rate = (kvc * u - x_v) / tau;
+    double ke = c[V_SQRT2] * c[V_C];
+    double k = ke * x_v, dk = ke * rate;
+    double ga, dga, gb, dgb, qa, sa, qb, sb;
+    if (x_v >= 0.0) {
+        orifice_unit(ps - p_a, ptr, &ga, &dga);       /* supply -> A */
+        orifice_unit(p_b - pt, ptr, &gb, &dgb);       /* B -> tank */
+        qa = k * ga; sa = -k * dga; qb = -k * gb; sb = -k * dgb;
+    } else {
+        orifice_unit(p_a - pt, ptr, &ga, &dga);       /* A -> tank */
+        orifice_unit(ps - p_b, ptr, &gb, &dgb);       /* supply -> B */
+        qa = k * ga; sa = k * dga; qb = -k * gb; sb = k * dgb;
+    }
+    out[VO_SPOOL] = x_v; out[VO_XV] = x_v;
+    out[VO_QA] = qa; out[VO_QB] = qb; out[VO_SA] = sa; out[VO_SB] = sb;
+    out[VO_PA_LIN] = p_a; out[VO_PB_LIN] = p_b;
+    out[VO_DQA_DT] = ke * ga * rate; out[VO_DQB_DT] = -ke * gb * rate;
+    out[VO_QL] = 0.5 * (qa - qb);
+    out[VO_KSA] = k; out[VO_DKSA] = dk; out[VO_KTA] = -k; out[VO_DKTA] = -dk;
+    out[VO_PS] = ps; out[VO_PT] = pt; out[VO_PTR] = ptr; out[VO_ORIFICE] = 1.0;
+    out[VO_KSB] = -k; out[VO_DKSB] = -dk; out[VO_KTB] = k; out[VO_DKTB] = dk;
     return 0;
 }

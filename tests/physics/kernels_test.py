@@ -76,3 +76,41 @@ def test_gear_motor_kernel_declines_a_step_beyond_the_substep_limit(lib):
     with pytest.raises(SubstepLimitError):
         motor.step([0.0, 3e6, 3e6, 0.0], 1.0, qa, qb, load)
     assert kernel.step(1.0, 0.0, [0.0, 3e6, 3e6, 0.0], _fields(qa), _fields(qb), (0.0, 0.0, 0.0, 0.0)) is None
+
+
+def _stepped(name, lib, monkeypatch, use_kernel: bool, seed: int) -> list[bytes]:
+    """An adapter of ``name`` (from the source tree) stepped with random inputs, with or without its kernel:
+    the bits of every output after every step."""
+    import importlib
+
+    from tests.fmu.fmu_inputs import INPUTS
+
+    module = importlib.import_module(f"components.adapters.{name}")
+    monkeypatch.setattr(module, "library", (lambda: lib) if use_kernel else (lambda: None))
+    cls = getattr(module, name)
+    slave = cls(instance_name="k", resources=None)
+    rng = random.Random(seed)
+    for k, v in INPUTS[name].items():
+        setattr(slave, k, v)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    inputs = [v.name for v in cls.INPUTS]
+    names = [v.name for v in cls.OUTPUTS]
+    out, t = [], 0.0
+    for _ in range(200):
+        for k in rng.sample(inputs, k=min(3, len(inputs))):
+            base = getattr(slave, k)
+            setattr(slave, k, base * rng.uniform(0.5, 1.5) + (rng.uniform(-1e6, 1e6) if k in ("p_A", "p_B") else 0.0))
+        if name == "Servovalve":
+            slave.u = rng.uniform(-5, 5)
+        slave.do_step(t, 1e-4)
+        t += 1e-4
+        out.append(_bits([getattr(slave, n) for n in names]))
+    return out
+
+
+@pytest.mark.parametrize("name", ["GearMotor", "Servovalve"])
+def test_adapters_with_their_kernels_publish_the_python_outputs(lib, monkeypatch, name):
+    with_kernel = _stepped(name, lib, monkeypatch, True, 5)
+    without = _stepped(name, lib, monkeypatch, False, 5)
+    assert with_kernel == without
