@@ -36,6 +36,10 @@ class SampleClock:
     def next_instant(self) -> float:
         return self.t0 + self.k * self.ts
 
+    def is_due(self, t_start: float, h: float) -> bool:
+        """Whether :meth:`due` would take an instant in ``[t_start, t_start + h)`` (the clock not advanced)."""
+        return self.next_instant() < t_start + h - TIME_TOLERANCE * max(1.0, abs(t_start) + h)
+
     def due(self, t_start: float, h: float) -> int:
         """Number of sample instants in ``[t_start, t_start + h)`` still to be taken (advances the clock)."""
         tol = TIME_TOLERANCE * max(1.0, abs(t_start) + h)

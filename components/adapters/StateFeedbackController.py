@@ -28,6 +28,9 @@ class StateFeedbackController(Fmi2Slave):
         self.u = self.physics.u
         self.z1_hat, self.z2_hat, self.z3_hat, self.v = st[0], st[1], st[2], st[4]
 
+    def numpy_in_step(self, t, h):      # between samples the controller holds its output: no numpy
+        return self.physics.before_first is not None or self.physics.clock.is_due(t, h)
+
     def advance(self, t, h):
         self.physics.advance(t, h, {"r": self.r, "y": self.y, "T_L": self.T_L})
         self._publish()

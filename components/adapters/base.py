@@ -265,6 +265,11 @@ class HydroSlave(_RuntimeSlave):
         """Move the physics from ``t`` to ``t + h`` with the current inputs and set the outputs."""
         raise NotImplementedError
 
+    def numpy_in_step(self, t: float, h: float) -> bool:
+        """Whether the step from ``t`` by ``h`` computes with numpy (``NUMPY_PHYSICS``; a sampled controller
+        between its samples only holds its output): the step then runs under ``np.errstate``."""
+        return True
+
     def internal_state(self) -> list:
         """Physics memory that is not a registered variable (JSON-serialisable)."""
         return []
@@ -395,7 +400,7 @@ class HydroSlave(_RuntimeSlave):
             if not self.guarded:     # the guard checks the inputs in C before it forwards a step
                 self._check_finite(self.INPUTS, "input")
             try:
-                if self.NUMPY_PHYSICS:
+                if self.NUMPY_PHYSICS and self.numpy_in_step(current_time, step_size):
                     with np.errstate(all="raise"):
                         self.advance(current_time, step_size)
                 else:
@@ -404,9 +409,12 @@ class HydroSlave(_RuntimeSlave):
                 self._numerical_failure(exc)
             self.fmu_time = current_time + step_size
             outputs = self._values(self.OUTPUTS, "output")
-            self._check_finite(self.OUTPUTS, "output", outputs)
-            if block is not None:
-                self._x_write(outputs)
+            if not math.isfinite(sum(outputs)):                 # one sum: finite when every output is
+                self._check_finite(self.OUTPUTS, "output", outputs)
+            if block is not None:                               # _x_write, inlined: the step's hot path
+                pack, offset = self._x_out
+                pack(block, offset, *outputs)
+                block[self._x_fresh] = 1.0
         except FMUInputError:
             if FMI_VERSION == 3:        # pythonfmu3 returns the step's status: fmi3Error, guarded or not
                 return Fmi3StepResult(status=Status.error)
