@@ -143,6 +143,11 @@ class ProportionalPressureValve:
         b = np.array([0.0, 1.0 / self.m_s])
         return a, b
 
+    def has_discretisation(self, h: float) -> bool:
+        """Whether the discretisation for step ``h`` is kept already (:meth:`_discretisation` then computes
+        nothing, numpy included)."""
+        return h in self._disc_cache
+
     def _discretisation(self, h: float):
         """Exact discretisation of the spool for step ``h`` with a driving force linear in time.
 

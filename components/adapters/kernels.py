@@ -19,7 +19,7 @@ from ..servovalve import SQRT2
 #: the compiled kernels in an FMU's package
 KERNELS_FILE = "kernels.so"
 _PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-_LIBS: dict[str, ctypes.CDLL | None] = {}
+_LIBS: dict[str, ctypes.PyDLL | None] = {}
 _DOUBLES = ctypes.POINTER(ctypes.c_double)
 
 #: hs_gear_motor_step's inputs (kernels.c: I_COUNT) and outputs (O_COUNT)
@@ -35,8 +35,11 @@ def library(path: str | None = None) -> ctypes.CDLL | None:
         lib = None
         if os.path.exists(path):
             try:
-                lib = ctypes.CDLL(path)
-                for name in ("hs_gear_motor_step", "hs_servovalve_step"):
+                # PyDLL: called with the GIL held, as the master's compiled loop (scenarios/steploop.py): a
+                # kernel takes 1-3 us, and releasing the GIL around it invites a hand-off to any other thread
+                # of the host (a Dask worker's event loop: that made every FMU call 50 % slower, docs/studies.md)
+                lib = ctypes.PyDLL(path)
+                for name in ("hs_gear_motor_step", "hs_servovalve_step", "hs_pressure_valve_step"):
                     fn = getattr(lib, name)
                     fn.restype, fn.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES, _DOUBLES]
             except (OSError, AttributeError):
@@ -92,5 +95,34 @@ class ServovalveKernel:
         """The adapter's attributes after a step of ``h`` from ``spool`` (``t_Q`` apart), as (name, value)
         pairs."""
         self.pack(self.inputs, 0, spool, u, du_dt, h, p_a, p_b)
+        self.fn(self.constants, self.inputs, self.outputs)
+        return zip(self.NAMES, self.unpack(self.outputs))
+
+
+class PressureValveKernel:
+    """``hs_pressure_valve_step`` for one :class:`components.pressure_valve.ProportionalPressureValve`: the
+    spool's step with the discretisation the Python form keeps per step size, then the flows and ports at the
+    new spool as the adapter publishes them (:data:`NAMES`; ``spool`` and ``t_Q`` apart)."""
+
+    NAMES = ("x_s", "v_s", "Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L",
+             "kSA", "dkSA_dt", "kTA", "dkTA_dt", "pS", "pT", "p_tr", "orifice", "kSB", "dkSB_dt", "kTB", "dkTB_dt")
+
+    def __init__(self, lib: ctypes.CDLL, physics):
+        self.physics = physics
+        v = physics
+        constants = (v.k_f, v.a_r, v.k_orifice, v.u, v.ps, v.pt, v.p_tr)
+        self.constants = (ctypes.c_double * len(constants))(*constants)
+        self.inputs = (ctypes.c_double * 16)()
+        self.outputs = (ctypes.c_double * len(self.NAMES))()
+        self.pack = struct.Struct("=16d").pack_into
+        self.unpack = struct.Struct(f"={len(self.NAMES)}d").unpack_from
+        self.fn = lib.hs_pressure_valve_step
+
+    def step(self, spool, v_i: float, p_a: float, p_b: float, h: float, dp_a_dt: float, dp_b_dt: float,
+             dv_i_dt: float):
+        """The adapter's attributes after a step of ``h`` (ProportionalPressureValve.spool_step's arguments), as
+        (name, value) pairs."""
+        phi, gamma0, gamma1 = self.physics._discretisation(h)
+        self.pack(self.inputs, 0, *phi, *gamma0, *gamma1, *spool, v_i, p_a, p_b, dp_a_dt, dp_b_dt, dv_i_dt)
         self.fn(self.constants, self.inputs, self.outputs)
         return zip(self.NAMES, self.unpack(self.outputs))

@@ -11,6 +11,7 @@
  * hs_gear_motor_step -- components/gear_motor.py, GearMotor.step (RK4 sub-steps under the stiffness bound of
  * stiffness_estimate) and the pressure rates at the step's end that the adapter publishes.
  * hs_servovalve_step -- components/servovalve.py, the spool's exact step and the work ports' two forms.
+ * hs_pressure_valve_step -- components/pressure_valve.py, the spool's exact step and the metering edges.
  */
 #include <math.h>
 
@@ -193,5 +194,64 @@ int hs_servovalve_step(const double *c, const double *in, double *out) {
     out[VO_KSA] = k; out[VO_DKSA] = dk; out[VO_KTA] = -k; out[VO_DKTA] = -dk;
     out[VO_PS] = ps; out[VO_PT] = pt; out[VO_PTR] = ptr; out[VO_ORIFICE] = 1.0;
     out[VO_KSB] = -k; out[VO_DKSB] = -dk; out[VO_KTB] = k; out[VO_DKTB] = dk;
+    return 0;
+}
+
+/*
+ * hs_pressure_valve_step -- components/pressure_valve.py, ProportionalPressureValve.spool_step (its exact
+ * discretisation for the step, computed and kept by the Python form, passed in), then flows and ports at the
+ * new spool as the adapter publishes them (components/adapters/ProportionalValve.py, _publish).
+ */
+enum { W_KF, W_AR, W_K, W_U, W_PS, W_PT, W_PTR, W_COUNT };
+/* inputs: the discretisation (Phi 2x2 by rows, Gamma0, Gamma1), the spool, the command, the pressures, the rates */
+enum { WI_P11, WI_P12, WI_P21, WI_P22, WI_G1, WI_G2, WI_R1, WI_R2, WI_XS, WI_VS, WI_VI, WI_PA, WI_PB, WI_DPA, WI_DPB,
+       WI_DVI, WI_COUNT };
+/* outputs, in PressureValveKernel.NAMES order (components/adapters/kernels.py) */
+enum { WO_XS, WO_VS, WO_QA, WO_QB, WO_SA, WO_SB, WO_PA_LIN, WO_PB_LIN, WO_DQA_DT, WO_DQB_DT, WO_QL, WO_KSA, WO_DKSA,
+       WO_KTA, WO_DKTA, WO_PS, WO_PT, WO_PTR, WO_ORIFICE, WO_KSB, WO_DKSB, WO_KTB, WO_DKTB, WO_COUNT };
+
+/* hydraulics.orifice_flow */
+static void orifice(double coefficient, double dp, double ptr, double *q, double *dq) {
+    double s = dp * dp + ptr * ptr;
+    double r = pow(s, -0.25);
+    *q = coefficient * dp * r;
+    *dq = coefficient * (0.5 * dp * dp + ptr * ptr) * r / s;
+}
+
+int hs_pressure_valve_step(const double *c, const double *in, double *out) {
+    double k = c[W_K], u = c[W_U], ps = c[W_PS], pt = c[W_PT], ptr = c[W_PTR];
+    double p_a = in[WI_PA], p_b = in[WI_PB];
+    /* spool_step */
+    double f = c[W_KF] * in[WI_VI] - c[W_AR] * (p_a - p_b);
+    double df = c[W_KF] * in[WI_DVI] - c[W_AR] * (in[WI_DPA] - in[WI_DPB]);
+    double x0 = in[WI_XS], v0 = in[WI_VS];
+    double x_s = in[WI_P11] * x0 + in[WI_P12] * v0 + in[WI_G1] * f + in[WI_R1] * df;
+    double v_s = in[WI_P21] * x0 + in[WI_P22] * v0 + in[WI_G2] * f + in[WI_R2] * df;
+    /* flows */
+    double open_plus = u + x_s, open_minus = u - x_s;
+    double kp = open_plus > 0.0 ? k * open_plus : 0.0;
+    double km = open_minus > 0.0 ? k * open_minus : 0.0;
+    double q1, d1, q2, d2, q3, d3, q4, d4;
+    orifice(kp, ps - p_a, ptr, &q1, &d1);
+    orifice(km, p_a - pt, ptr, &q4, &d4);
+    orifice(km, ps - p_b, ptr, &q2, &d2);
+    orifice(kp, p_b - pt, ptr, &q3, &d3);
+    double g1 = open_plus > 0.0 ? q1 / open_plus : 0.0;
+    double g3 = open_plus > 0.0 ? q3 / open_plus : 0.0;
+    double g4 = open_minus > 0.0 ? q4 / open_minus : 0.0;
+    double g2 = open_minus > 0.0 ? q2 / open_minus : 0.0;
+    double q_a = q1 - q4, q_b = q2 - q3;
+    double dq_a_dx = g1 + g4, dq_b_dx = -g2 - g3;
+    /* _publish and ports */
+    out[WO_XS] = x_s; out[WO_VS] = v_s;
+    out[WO_QA] = q_a; out[WO_QB] = q_b;
+    out[WO_SA] = -d1 - d4; out[WO_SB] = -d2 - d3;
+    out[WO_PA_LIN] = p_a; out[WO_PB_LIN] = p_b;
+    out[WO_DQA_DT] = dq_a_dx * v_s; out[WO_DQB_DT] = dq_b_dx * v_s;
+    out[WO_QL] = 0.5 * (q_a - q_b);
+    double plus = k * (u + x_s), minus = k * (u - x_s), rate = k * v_s;
+    out[WO_KSA] = plus; out[WO_DKSA] = rate; out[WO_KTA] = minus; out[WO_DKTA] = -rate;
+    out[WO_PS] = ps; out[WO_PT] = pt; out[WO_PTR] = ptr; out[WO_ORIFICE] = 1.0;
+    out[WO_KSB] = minus; out[WO_DKSB] = -rate; out[WO_KTB] = plus; out[WO_DKTB] = rate;
     return 0;
 }

@@ -143,9 +143,13 @@ def fault_sweep_then_resume(fmu_dir, out: Path, sig: int, group: bool, after_run
                 or "after every run of the study had finished" in line      # in its summary
                 or line == "error: interrupted"), line                      # before main() ran
     elif proc.returncode == -sig:
-        # the signal came while the interpreter was still importing, before the command had installed its
-        # handlers: the default action ends it, and it had not started anything
-        assert not err.strip() and n_done(out) == 0, err
+        # the default action ended it: the signal came while the interpreter was still importing, before the
+        # command had installed its handlers (it had not started anything), or after the whole study had
+        # finished and been written, while the interpreter shut down (a 0.02 s run takes about 9 ms: a signal
+        # "after 80 runs" often lands there); at most the one line of a Ctrl-C the command caught first
+        assert err.strip() in ("", "error: interrupted"), err
+        assert n_done(out) in (0, n), f"{n_done(out)} of {n} runs done when the default action ended the sweep"
+
     else:
         assert proc.returncode == 0, err             # it finished before the signal
     assert_every_file_whole(out, temporaries_allowed=killed)

@@ -97,19 +97,22 @@ def _stepped(name, lib, monkeypatch, use_kernel: bool, seed: int) -> list[bytes]
     inputs = [v.name for v in cls.INPUTS]
     names = [v.name for v in cls.OUTPUTS]
     out, t = [], 0.0
-    for _ in range(200):
+    for step in range(200):
         for k in rng.sample(inputs, k=min(3, len(inputs))):
             base = getattr(slave, k)
             setattr(slave, k, base * rng.uniform(0.5, 1.5) + (rng.uniform(-1e6, 1e6) if k in ("p_A", "p_B") else 0.0))
         if name == "Servovalve":
             slave.u = rng.uniform(-5, 5)
-        slave.do_step(t, 1e-4)
-        t += 1e-4
+        if name == "ProportionalValve":
+            slave.v_i = rng.uniform(0, 10)
+        h = 1e-4 if step % 7 else 5e-5        # a second step size: a second discretisation
+        slave.do_step(t, h)
+        t += h
         out.append(_bits([getattr(slave, n) for n in names]))
     return out
 
 
-@pytest.mark.parametrize("name", ["GearMotor", "Servovalve"])
+@pytest.mark.parametrize("name", ["GearMotor", "Servovalve", "ProportionalValve"])
 def test_adapters_with_their_kernels_publish_the_python_outputs(lib, monkeypatch, name):
     with_kernel = _stepped(name, lib, monkeypatch, True, 5)
     without = _stepped(name, lib, monkeypatch, False, 5)
