@@ -189,9 +189,10 @@ def client():
 def test_sigterm_to_the_process_group_mid_sweep_then_resume(fmu_dir, tmp_path, client):
     """SIGTERM (a batch scheduler, `timeout`) to the client and its workers: one line, exit 130, the index is the
     finished runs, the resume reruns none of them."""
-    # 160 runs: on a quiet machine 40 finished (2 workers, ~100 runs/s) before the signal arrived
+    # 800 runs, about 3 s on 2 workers at ~250 runs/s (issue 23 made a 0.02 s run about 5 ms): with 160 the study
+    # could finish before the signal arrived
     res = fault_sweep_then_resume(fmu_dir, tmp_path / "out", signal.SIGTERM, group=True, after_runs=10,
-                                  extra_s=random.Random(20).uniform(0, 0.5), n=160, client=client)
+                                  extra_s=random.Random(20).uniform(0, 0.5), n=800, client=client)
     assert res["rc"] == 130 and res["finished"] >= 10 and res["jsonl_missing"] == 0
 
 
