@@ -73,56 +73,68 @@ class GearMotorKernel:
         return [w, pa, pb, th], dpa, dpb
 
 
-class ServovalveKernel:
-    """``hs_servovalve_step`` for one :class:`components.servovalve.Servovalve`: the spool's step and the ports
-    at the new spool, as the adapter publishes them (:data:`NAMES`: the adapter's attributes, in order)."""
+#: what both valves publish for their work ports A and B (the adapters' _publish), in the kernels' order
+VALVE_PORT_NAMES = ("Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L", "kSA",
+                    "dkSA_dt", "kTA", "dkTA_dt", "pS", "pT", "p_tr", "orifice", "kSB", "dkSB_dt", "kTB", "dkTB_dt")
 
-    NAMES = ("spool", "x_v", "Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L",
-             "kSA", "dkSA_dt", "kTA", "dkTA_dt", "pS", "pT", "p_tr", "orifice", "kSB", "dkSB_dt", "kTB", "dkTB_dt")
 
-    def __init__(self, lib: ctypes.CDLL, physics):
+class _PublishingKernel:
+    """A kernel that returns an adapter's attributes: constants packed once, the inputs packed per call, the
+    outputs unpacked as (name, value) pairs in :data:`NAMES` order (kernels.c: the ``*O_*`` enums)."""
+
+    FUNCTION = ""
+    NAMES: tuple[str, ...] = ()
+    N_INPUTS = 0
+
+    def __init__(self, lib: ctypes.CDLL, physics, constants: tuple[float, ...]):
         self.physics = physics
-        v = physics
-        constants = (v.tau, v.kvc, v.c, v.ps, v.pt, v.p_tr_edge, SQRT2)
         self.constants = (ctypes.c_double * len(constants))(*constants)
-        self.inputs = (ctypes.c_double * 6)()
+        self.inputs = (ctypes.c_double * self.N_INPUTS)()
         self.outputs = (ctypes.c_double * len(self.NAMES))()
-        self.pack = struct.Struct("=6d").pack_into
+        self.pack = struct.Struct(f"={self.N_INPUTS}d").pack_into
         self.unpack = struct.Struct(f"={len(self.NAMES)}d").unpack_from
-        self.fn = lib.hs_servovalve_step
+        self.fn = getattr(lib, self.FUNCTION)
 
-    def step(self, spool: float, u: float, du_dt: float, h: float, p_a: float, p_b: float):
-        """The adapter's attributes after a step of ``h`` from ``spool`` (``t_Q`` apart), as (name, value)
-        pairs."""
-        self.pack(self.inputs, 0, spool, u, du_dt, h, p_a, p_b)
+    def _call(self, *values: float):
+        self.pack(self.inputs, 0, *values)
         self.fn(self.constants, self.inputs, self.outputs)
         return zip(self.NAMES, self.unpack(self.outputs))
 
 
-class PressureValveKernel:
+class ServovalveKernel(_PublishingKernel):
+    """``hs_servovalve_step`` for one :class:`components.servovalve.Servovalve`: the spool's step and the ports
+    at the new spool, as the adapter publishes them (:data:`NAMES`: the adapter's attributes, in order)."""
+
+    FUNCTION = "hs_servovalve_step"
+    NAMES = ("spool", "x_v") + VALVE_PORT_NAMES
+    N_INPUTS = 6
+
+    def __init__(self, lib: ctypes.CDLL, physics):
+        v = physics
+        super().__init__(lib, physics, (v.tau, v.kvc, v.c, v.ps, v.pt, v.p_tr_edge, SQRT2))
+
+    def step(self, spool: float, u: float, du_dt: float, h: float, p_a: float, p_b: float):
+        """The adapter's attributes after a step of ``h`` from ``spool`` (``t_Q`` apart), as (name, value)
+        pairs."""
+        return self._call(spool, u, du_dt, h, p_a, p_b)
+
+
+class PressureValveKernel(_PublishingKernel):
     """``hs_pressure_valve_step`` for one :class:`components.pressure_valve.ProportionalPressureValve`: the
     spool's step with the discretisation the Python form keeps per step size, then the flows and ports at the
     new spool as the adapter publishes them (:data:`NAMES`; ``spool`` and ``t_Q`` apart)."""
 
-    NAMES = ("x_s", "v_s", "Q_A", "Q_B", "dQA_dpA", "dQB_dpB", "p_A_lin", "p_B_lin", "dQA_dt", "dQB_dt", "Q_L",
-             "kSA", "dkSA_dt", "kTA", "dkTA_dt", "pS", "pT", "p_tr", "orifice", "kSB", "dkSB_dt", "kTB", "dkTB_dt")
+    FUNCTION = "hs_pressure_valve_step"
+    NAMES = ("x_s", "v_s") + VALVE_PORT_NAMES
+    N_INPUTS = 16
 
     def __init__(self, lib: ctypes.CDLL, physics):
-        self.physics = physics
         v = physics
-        constants = (v.k_f, v.a_r, v.k_orifice, v.u, v.ps, v.pt, v.p_tr)
-        self.constants = (ctypes.c_double * len(constants))(*constants)
-        self.inputs = (ctypes.c_double * 16)()
-        self.outputs = (ctypes.c_double * len(self.NAMES))()
-        self.pack = struct.Struct("=16d").pack_into
-        self.unpack = struct.Struct(f"={len(self.NAMES)}d").unpack_from
-        self.fn = lib.hs_pressure_valve_step
+        super().__init__(lib, physics, (v.k_f, v.a_r, v.k_orifice, v.u, v.ps, v.pt, v.p_tr))
 
     def step(self, spool, v_i: float, p_a: float, p_b: float, h: float, dp_a_dt: float, dp_b_dt: float,
              dv_i_dt: float):
         """The adapter's attributes after a step of ``h`` (ProportionalPressureValve.spool_step's arguments), as
         (name, value) pairs."""
         phi, gamma0, gamma1 = self.physics._discretisation(h)
-        self.pack(self.inputs, 0, *phi, *gamma0, *gamma1, *spool, v_i, p_a, p_b, dp_a_dt, dp_b_dt, dv_i_dt)
-        self.fn(self.constants, self.inputs, self.outputs)
-        return zip(self.NAMES, self.unpack(self.outputs))
+        return self._call(*phi, *gamma0, *gamma1, *spool, v_i, p_a, p_b, dp_a_dt, dp_b_dt, dv_i_dt)
