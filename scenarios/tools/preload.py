@@ -11,6 +11,17 @@ import scipy.optimize  # noqa: F401
 import scenarios.master  # noqa: F401
 import scenarios.run  # noqa: F401
 import scenarios.tools.sweep  # noqa: F401
+# what a worker's first run imported besides (a fresh worker's first run took 125-142 ms against 5 ms for the
+# others): the circuits and the references a scenario is resolved with, FMPy's model-description reader and
+# the papers' scenario hooks
+import components.adapters.StateFeedbackController  # noqa: F401  (its defaults: the controller's parameters)
+import fmpy.validation  # noqa: F401
+import lxml.etree  # noqa: F401
+import scenarios.circuit  # noqa: F401
+import scenarios.one_ode  # noqa: F401
+import scenarios.papers.kim_hooks  # noqa: F401
+import scenarios.papers.reproduce_kim  # noqa: F401  (kim_hooks' metrics)
+import scenarios.reference  # noqa: F401
 
 
 #: A run's co-simulation is a long stretch of Python on the worker's task thread.  Every time the worker's
