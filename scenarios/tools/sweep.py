@@ -61,6 +61,8 @@ __all__ = ["run_sweep", "run_point", "SweepInterrupted", "SweepWriteError", "RET
            "write_index", "plot_summary", "summarize", "RETRIES_PER_RUN", "local_fmu_dir", "run_batch", "run_one"]
 
 
+#: tasks per worker a study is cut into (:func:`_batches`), and the most runs in one task
+TASKS_PER_WORKER, BATCH_MAX = 4, 50
 #: a batch (several runs in one task) whose worker dies is resubmitted this many times
 RETRIES_PER_BATCH = 2
 
@@ -87,12 +89,15 @@ def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None
 
 
 def _batches(points: list[dict], n_workers: int) -> list[list[dict]]:
-    """Several runs per task (fewer round trips for short runs), still 8 tasks per worker for balance.
+    """Several runs per task (fewer round trips for short runs), still 4 tasks per worker for balance, at most
+    :data:`BATCH_MAX` runs each (what a killed worker's batch can take with it).
 
     Shrinking batches towards the end (guided self-scheduling) was tried and was slower (62-70 against
     84-99 runs/s for 200 runs of 0.02 s): each task's result waits for a scheduler round trip through the
-    busy client process before the worker gets its next task."""
-    size = max(1, min(50, math.ceil(len(points) / (8 * max(1, n_workers)))))
+    busy client process before the worker gets its next task.  With runs of about 5 ms (issue 23), 200 runs of
+    0.02 s on fresh 2-worker clusters, medians of 4 in turn, two sessions: 8 tasks per worker 128 and 147
+    runs/s, 4 tasks 172 and 159, 2 tasks 178 and 148: 4, with a shorter tail when one worker is slower."""
+    size = max(1, min(BATCH_MAX, math.ceil(len(points) / (TASKS_PER_WORKER * max(1, n_workers)))))
     return [points[i:i + size] for i in range(0, len(points), size)]
 
 
