@@ -121,3 +121,38 @@ def test_the_exchange_block_reads_what_the_plain_calls_read(edition, name):
     for k, (g, w) in enumerate(zip(got, want)):
         assert g == w, f"{name} FMI {edition.fmi}.0: read {k} ({g[0]}) differs: {g[1][:4]} vs {w[1][:4]}"
     assert sum(kind == "out" for kind, _ in got) > 20
+
+
+def test_the_adapter_side_of_the_block_matches_the_guard_and_takes_and_writes_values():
+    """The comparison above would also pass with the block never linked (both instances forwarding every call):
+    here the adapter's constants are the guard's (guard_common.h), and an adapter linked to a block of this
+    process takes pending inputs at its step and writes its outputs and the fresh mark there."""
+    import ctypes
+    import re
+    from pathlib import Path
+
+    from components.adapters import base
+    from components.adapters.RotationalLoad import RotationalLoad
+
+    header = (Path(base.__file__).parents[1] / "native" / "guard_common.h").read_text()
+    assert int(re.search(r"#define HS_LINK_VR (\d+)u", header).group(1)) == base.LINK_VR
+    words = dict(re.findall(r"(XW_\w+) = (\d+)", header))
+    assert {k: int(v) for k, v in words.items()} == dict(XW_PENDING=base.XW_PENDING, XW_FRESH=base.XW_FRESH,
+                                                         XW_ACK=base.XW_ACK, XW_WORDS=base.XW_WORDS)
+    s = RotationalLoad(instance_name="x", resources=None)
+    s.guarded = True                         # as inside a guarded FMU (the source tree has no guard)
+    n = len(s.vars)
+    block = (ctypes.c_double * (n + base.XW_WORDS))()
+    s.set_real([base.LINK_VR, base.LINK_VR + 1], [float(ctypes.addressof(block)), float(n)])
+    assert block[n + base.XW_ACK] == n
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    vr = {v.name: k for k, v in s.vars.items()}
+    assert block[n + base.XW_FRESH] == 1.0 and block[vr["T_L"]] == s.T_L
+    block[vr["omega"]], block[n + base.XW_PENDING] = 12.5, 1.0         # as the guard keeps a host's set
+    block[n + base.XW_FRESH] = 0.0
+    s.do_step(0.0, 1e-4)
+    assert s.omega == 12.5 and block[n + base.XW_PENDING] == 0.0
+    assert block[n + base.XW_FRESH] == 1.0
+    assert [block[vr[v.name]] for v in s.OUTPUTS] == [getattr(s, v.name) for v in s.OUTPUTS]
+    assert s.omega_lin == 12.5 and block[vr["omega_lin"]] == 12.5
