@@ -12,11 +12,12 @@ import ctypes
 from pathlib import Path
 from typing import Callable
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
+from .extraction import extract_fmu
 from .model import ScenarioError
 
 STATUS_LABELS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -28,7 +29,8 @@ _libc.free.argtypes = [ctypes.c_void_p]
 
 
 class FMUFile:
-    """A model description and its extraction directory, shared by all instances in the process."""
+    """A model description and its extraction directory, shared by all instances in the process (the folder
+    is removed when the process ends: :mod:`scenarios.extraction`)."""
 
     _cache: dict[Path, "FMUFile"] = {}
 
@@ -39,7 +41,7 @@ class FMUFile:
         if self.fmi_version not in (2, 3) or self.md.coSimulation is None:
             raise ScenarioError(f"{path} is an FMI {self.md.fmiVersion} FMU without co-simulation; "
                                 "the master runs FMI 2.0 and 3.0 co-simulation FMUs")
-        self.dir = extract(str(path))
+        self.dir = extract_fmu(path)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.mtime = path.stat().st_mtime
 

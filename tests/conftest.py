@@ -33,3 +33,23 @@ def edition(fmi, fmu_dir):
     from types import SimpleNamespace
 
     return SimpleNamespace(fmi=fmi, dir=fmu_dir / "fmi3" if fmi == 3 else fmu_dir)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_tmpdir(tmp_path_factory):
+    """Everything the tests and their child processes put in the temporary directory (FMPy's extractions
+    by the host scripts, peers' unpacked archives) goes into a folder under pytest's own base folder, which
+    pytest prunes, instead of the machine's /tmp."""
+    import os
+    import tempfile
+
+    folder = tmp_path_factory.mktemp("tmpdir")
+    old_env, old_tempdir = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"] = str(folder)
+    tempfile.tempdir = str(folder)
+    yield folder
+    tempfile.tempdir = old_tempdir
+    if old_env is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = old_env

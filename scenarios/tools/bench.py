@@ -323,14 +323,24 @@ def _libcosim_time(ssp: Path, step_size: float, stop_time: float) -> float:
 def _ecos_time(ssp: Path, step_size: float, stop_time: float) -> float:
     """Ecos (``ecospy``, the C++ master of the pythonfmu authors) on the exported .ssp: the wall time of
     ``init`` and ``step_until`` (loading the FMUs not counted)."""
+    import shutil
+    import tempfile
+
     from ecospy import EcosSimulation
 
-    with EcosSimulation(step_size=step_size, ssp_path=str(ssp)) as sim:
-        t0 = time.perf_counter()
-        sim.init()
-        sim.step_until(stop_time)
-        wall = time.perf_counter() - t0
-        sim.terminate()
+    # Ecos unpacks the .ssp into <tmp>/ecos_ssp_<uuid> and leaves it there (ecospy 0.x): remove what it adds.
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("ecos_ssp_*"))
+    try:
+        with EcosSimulation(step_size=step_size, ssp_path=str(ssp)) as sim:
+            t0 = time.perf_counter()
+            sim.init()
+            sim.step_until(stop_time)
+            wall = time.perf_counter() - t0
+            sim.terminate()
+    finally:
+        for left in set(tmp.glob("ecos_ssp_*")) - before:
+            shutil.rmtree(left, ignore_errors=True)
     return wall
 
 
