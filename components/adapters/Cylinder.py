@@ -1,11 +1,17 @@
 """FMU adapter: double-acting cylinder (Cho 2001) -- physics in components.cylinder."""
+import operator
+
 import numpy as np
 
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .ports import chamber_port
+from .kernels import CylinderKernel, library
+from .ports import chamber_port, port_fields
 from ..cylinder import SPECS, DoubleActingCylinder
 from ..interfaces import TranslationalLoadPort, evaluation_offset
+
+#: the translational load port's inputs, in TranslationalLoadPort's field order (its tau_lin apart)
+_LOAD_FIELDS = operator.attrgetter("F_load", "k_load", "b_load", "m_load", "y_lin", "v_lin", "dF_dt")
 
 
 class Cylinder(Fmi2Slave):
@@ -38,10 +44,34 @@ class Cylinder(Fmi2Slave):
                                      self.dF_dt, tau_f)
         return qa, qb, load
 
+    def numpy_in_step(self, t, h):      # the compiled step needs no numpy error state; the Python form does
+        return not self._kernel_of_physics()
+
+    def _kernel_of_physics(self):
+        kernel = self.__dict__.get("_kernel")
+        if kernel is None or (kernel and kernel.physics is not self.physics):   # physics built anew (a restore)
+            lib = library()
+            kernel = self._kernel = CylinderKernel(lib, self.physics) if lib is not None else False
+        return kernel
+
     def advance(self, t, h):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
         tau_q, tau_f = evaluation_offset(self.t_Q, t, h), evaluation_offset(self.t_F, t, h)
+        kernel = self._kernel_of_physics()
+        if kernel:      # the compiled form of the lines below (components/native/kernels.c)
+            done = kernel.step(h, tau_q, self.x, port_fields(self, "A"), port_fields(self, "B"),
+                               (*_LOAD_FIELDS(self), tau_f))
+            if done is not None:
+                self.x, outputs = done
+                self.__dict__.update(outputs)
+                return
+            with np.errstate(all="raise"):      # declined: the Python form takes the step and says why
+                self._advance_python(t, h, tau_q, tau_f)
+            return
+        self._advance_python(t, h, tau_q, tau_f)
+
+    def _advance_python(self, t, h, tau_q, tau_f):
         ports = self._ports(tau_q, tau_f)          # the step's inputs: the same ports for the step and the rates
         self.x = self.physics.step(self.x, h, *ports)
         self._publish(h, tau_q, tau_f, ports)

@@ -39,9 +39,11 @@ def library(path: str | None = None) -> ctypes.CDLL | None:
                 # kernel takes 1-3 us, and releasing the GIL around it invites a hand-off to any other thread
                 # of the host (a Dask worker's event loop: that made every FMU call 50 % slower, docs/studies.md)
                 lib = ctypes.PyDLL(path)
-                for name in ("hs_gear_motor_step", "hs_servovalve_step", "hs_pressure_valve_step"):
+                for name in ("hs_gear_motor_step", "hs_servovalve_step", "hs_pressure_valve_step",
+                             "hs_cylinder_step", "hs_cylinder_outputs"):
                     fn = getattr(lib, name)
                     fn.restype, fn.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES, _DOUBLES]
+                lib.hs_expm6.restype, lib.hs_expm6.argtypes = ctypes.c_int, [_DOUBLES, _DOUBLES]
             except (OSError, AttributeError):
                 lib = None
         _LIBS[path] = lib
@@ -138,3 +140,50 @@ class PressureValveKernel(_PublishingKernel):
         (name, value) pairs."""
         phi, gamma0, gamma1 = self.physics._discretisation(h)
         return self._call(*phi, *gamma0, *gamma1, *spool, v_i, p_a, p_b, dp_a_dt, dp_b_dt, dv_i_dt)
+
+
+#: hs_cylinder_step's inputs (kernels.c: CI_COUNT): step size, the flow ports' tau_lin, the state, two ports,
+#: the load port (TranslationalLoadPort's fields in order)
+CYLINDER_INPUTS = 2 + 4 + 12 + 12 + 8
+
+
+class CylinderKernel:
+    """``hs_cylinder_step`` for one :class:`components.cylinder.DoubleActingCylinder`: its constants packed once,
+    the step's inputs packed into one buffer per call; the new state and the adapter's outputs (:data:`NAMES`)
+    come back.  Unlike the other kernels its floats are not the Python form's to the bit: the matrix
+    exponential is kernels.c's own (``hs_expm6``), not scipy's (tests/physics/kernels_test.py bounds the
+    difference)."""
+
+    #: the adapter's attributes after the state, in kernels.c's CO_* order
+    NAMES = ("p_A", "p_B", "p_L", "y", "v", "V_cav_A", "V_cav_B", "F", "dpA_dt", "dpB_dt")
+
+    def __init__(self, lib: ctypes.CDLL, physics):
+        self.physics = physics
+        c = physics
+        constants = (c.aa, c.ab, c.va0, c.vb0, c.beta, c.mp, c.bp, c.fc, c.vs, c.ci, c.stroke, c.kst, c.bst,
+                     1.0 if c.cav else 0.0, c.p_vap, c.w_cav, c.h_max, float(MAX_SUBSTEPS))
+        self.constants = (ctypes.c_double * len(constants))(*constants)
+        self.inputs = (ctypes.c_double * CYLINDER_INPUTS)()
+        self.outputs = (ctypes.c_double * (4 + len(self.NAMES) + 1))()
+        self.pack = struct.Struct(f"={CYLINDER_INPUTS}d").pack_into
+        self.unpack = struct.Struct(f"={4 + len(self.NAMES)}d").unpack_from
+        self.fn = lib.hs_cylinder_step
+        self.outputs_fn = lib.hs_cylinder_outputs
+
+    def _run(self, fn, h, tau_q, x, port_a, port_b, load):
+        self.pack(self.inputs, 0, h, tau_q, *x, *port_a, *port_b, *load)
+        if fn(self.constants, self.inputs, self.outputs) != 0:
+            return None
+        values = self.unpack(self.outputs)
+        return list(values[:4]), zip(self.NAMES, values[4:])
+
+    def step(self, h: float, tau_q: float, x, port_a: tuple, port_b: tuple, load: tuple):
+        """``(state, (name, value) pairs)`` after a step of ``h`` (ports as FlowPort's fields without
+        ``tau_lin``, which is ``tau_q`` for both, the load as TranslationalLoadPort's fields), or None: the
+        Python form must take this step (the sub-step limit, a value not finite, a singular Pade solve)."""
+        return self._run(self.fn, h, tau_q, x, port_a, port_b, load)
+
+    def outputs_of(self, h: float, tau_q: float, x, port_a: tuple, port_b: tuple, load: tuple):
+        """What the adapter publishes of state ``x`` (the pressure rates at ``tau = h``), no step: the code
+        ``step`` ends with, for the tests."""
+        return self._run(self.outputs_fn, h, tau_q, x, port_a, port_b, load)

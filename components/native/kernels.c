@@ -255,3 +255,360 @@ int hs_pressure_valve_step(const double *c, const double *in, double *out) {
     out[WO_KSB] = minus; out[WO_DKSB] = -rate; out[WO_KTB] = plus; out[WO_DKTB] = rate;
     return 0;
 }
+
+/*
+ * hs_expm6 -- the exponential of a 6x6 matrix (row-major) by scaling and squaring with a diagonal Pade
+ * approximant, degree and scaling chosen as in Al-Mohy & Higham, "A new scaling and squaring algorithm for
+ * the matrix exponential", SIAM J. Matrix Anal. Appl. 31 (2009), Algorithm 3.1 (the algorithm behind
+ * scipy.linalg.expm, which the cylinder's Python form calls): norms of powers of A instead of the norm of A,
+ * so that a badly scaled matrix (the cylinder's Jacobian mixes Pa, m and m/s) is not over-scaled. Exact
+ * 1-norms (the matrix is small). Returns 0, or -1 if the linear solve meets a zero pivot or a value is not
+ * finite: the caller then takes the Python form. This is the one kernel that does not give the Python form's
+ * floats to the bit (its rounding is its own, not LAPACK's); tests/physics/kernels_test.py bounds the
+ * difference against scipy.linalg.expm.
+ */
+#define EN 6
+typedef double Mat[EN * EN];
+
+static void mat_mul(const double *a, const double *b, double *c) {
+    for (int i = 0; i < EN; i++)
+        for (int j = 0; j < EN; j++) {
+            double s = 0.0;
+            for (int k = 0; k < EN; k++) s += a[i * EN + k] * b[k * EN + j];
+            c[i * EN + j] = s;
+        }
+}
+
+static double norm1(const double *a) {          /* largest column sum of |a| */
+    double best = 0.0;
+    for (int j = 0; j < EN; j++) {
+        double s = 0.0;
+        for (int i = 0; i < EN; i++) s += fabs(a[i * EN + j]);
+        if (s > best) best = s;
+    }
+    return best;
+}
+
+/* || |A|^p ||_1 for the truncation-error bound of the degree-m approximant (p = 2m + 1), exact: the row of
+   column sums of |A|^p, built by p products of a row vector with |A| */
+static double abs_power_norm(const double *abs_a, int p, double scale) {
+    double v[EN], w[EN];
+    for (int j = 0; j < EN; j++) v[j] = 1.0;
+    for (int k = 0; k < p; k++) {
+        for (int j = 0; j < EN; j++) {
+            double s = 0.0;
+            for (int i = 0; i < EN; i++) s += v[i] * abs_a[i * EN + j] * scale;
+            w[j] = s;
+        }
+        for (int j = 0; j < EN; j++) v[j] = w[j];
+    }
+    double best = 0.0;
+    for (int j = 0; j < EN; j++) if (v[j] > best) best = v[j];
+    return best;
+}
+
+/* the extra scaling the truncation error of degree m asks for (Al-Mohy & Higham's ell), with A scaled by
+   `scale`; u_over_c = unit roundoff / |c_(2m+1)| */
+static int ell(const double *abs_a, double norm_a, int m, double scale, double u_over_c) {
+    if (norm_a <= 0.0) return 0;
+    double alpha = abs_power_norm(abs_a, 2 * m + 1, scale) / (norm_a * scale);
+    double l = ceil(log2(alpha / u_over_c) / (2.0 * m));
+    if (!(l < 1000.0)) return 2000;             /* not finite: more scaling than hs_expm6 accepts */
+    return l > 0.0 ? (int)l : 0;
+}
+
+static const double PADE3[] = {120.0, 60.0, 12.0, 1.0};
+static const double PADE5[] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
+static const double PADE7[] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0};
+static const double PADE9[] = {17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0, 2162160.0,
+                               110880.0, 3960.0, 90.0, 1.0};
+static const double PADE13[] = {64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                                1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
+                                33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0};
+
+/* solve (V - U) X = (V + U) in place by Gaussian elimination with partial pivoting; X into `x` */
+static int pade_solve(const double *u, const double *v, double *x) {
+    Mat q;
+    for (int i = 0; i < EN * EN; i++) { q[i] = v[i] - u[i]; x[i] = v[i] + u[i]; }
+    for (int col = 0; col < EN; col++) {
+        int piv = col;
+        for (int r = col + 1; r < EN; r++) if (fabs(q[r * EN + col]) > fabs(q[piv * EN + col])) piv = r;
+        if (!(q[piv * EN + col] != 0.0)) return -1;
+        if (piv != col)
+            for (int k = 0; k < EN; k++) {
+                double t = q[col * EN + k]; q[col * EN + k] = q[piv * EN + k]; q[piv * EN + k] = t;
+                t = x[col * EN + k]; x[col * EN + k] = x[piv * EN + k]; x[piv * EN + k] = t;
+            }
+        for (int r = col + 1; r < EN; r++) {
+            double f = q[r * EN + col] / q[col * EN + col];
+            if (f == 0.0) continue;
+            for (int k = col; k < EN; k++) q[r * EN + k] -= f * q[col * EN + k];
+            for (int k = 0; k < EN; k++) x[r * EN + k] -= f * x[col * EN + k];
+        }
+    }
+    for (int r = EN - 1; r >= 0; r--)
+        for (int k = 0; k < EN; k++) {
+            double s = x[r * EN + k];
+            for (int j = r + 1; j < EN; j++) s -= q[r * EN + j] * x[j * EN + k];
+            x[r * EN + k] = s / q[r * EN + r];
+        }
+    return 0;
+}
+
+int hs_expm6(const double *a_in, double *out) {
+    Mat a, a2, a4, a6, a8, abs_a, u, v, t, t2;
+    const double theta3 = 1.495585217958292e-2, theta5 = 2.539398330063230e-1, theta7 = 9.504178996162932e-1,
+                 theta9 = 2.097847961257068e0, theta13 = 4.25;
+    /* unit roundoff 2^-53 over |c_(2m+1)|, the leading coefficient of the degree-m approximant's error */
+    const double uc3 = 1.1191048088221578e-11, uc5 = 1.1167770708198077e-06, uc7 = 4.9826124310493469e-01,
+                 uc9 = 6.5662862500000000e+05, uc13 = 1.2573361865339437e+19;
+    for (int i = 0; i < EN * EN; i++) { a[i] = a_in[i]; abs_a[i] = fabs(a_in[i]); }
+    double norm_a = norm1(a);
+    if (!isfinite(norm_a)) return -1;
+    mat_mul(a, a, a2);
+    mat_mul(a2, a2, a4);
+    mat_mul(a4, a2, a6);
+    double d4 = pow(norm1(a4), 0.25), d6 = pow(norm1(a6), 1.0 / 6.0);
+    double eta1 = d4 > d6 ? d4 : d6;
+    int m = 13, s = 0;
+    const double *b = PADE13;
+    if (eta1 < theta3 && ell(abs_a, norm_a, 3, 1.0, uc3) == 0) { m = 3; b = PADE3; }
+    else if (eta1 < theta5 && ell(abs_a, norm_a, 5, 1.0, uc5) == 0) { m = 5; b = PADE5; }
+    else {
+        mat_mul(a4, a4, a8);
+        double d8 = pow(norm1(a8), 0.125);
+        double eta3 = d6 > d8 ? d6 : d8;
+        if (eta3 < theta7 && ell(abs_a, norm_a, 7, 1.0, uc7) == 0) { m = 7; b = PADE7; }
+        else if (eta3 < theta9 && ell(abs_a, norm_a, 9, 1.0, uc9) == 0) { m = 9; b = PADE9; }
+        else {
+            mat_mul(a4, a6, t);
+            double d10 = pow(norm1(t), 0.1);
+            double eta4 = d8 > d10 ? d8 : d10;
+            double eta5 = eta3 < eta4 ? eta3 : eta4;
+            double sc = eta5 > 0.0 ? ceil(log2(eta5 / theta13)) : 0.0;
+            s = sc > 0.0 ? (int)sc : 0;
+            s += ell(abs_a, norm_a, 13, ldexp(1.0, -s), uc13);
+            if (s > 1000) return -1;
+        }
+    }
+    if (m == 13) {
+        double s1 = ldexp(1.0, -s), s2 = ldexp(1.0, -2 * s), s4 = ldexp(1.0, -4 * s), s6 = ldexp(1.0, -6 * s);
+        for (int i = 0; i < EN * EN; i++) { a[i] *= s1; a2[i] *= s2; a4[i] *= s4; a6[i] *= s6; }
+        /* U = A [A6 (b13 A6 + b11 A4 + b9 A2) + b7 A6 + b5 A4 + b3 A2 + b1 I],
+           V = A6 (b12 A6 + b10 A4 + b8 A2) + b6 A6 + b4 A4 + b2 A2 + b0 I */
+        for (int i = 0; i < EN * EN; i++) t[i] = b[13] * a6[i] + b[11] * a4[i] + b[9] * a2[i];
+        mat_mul(a6, t, t2);
+        for (int i = 0; i < EN * EN; i++) t2[i] += b[7] * a6[i] + b[5] * a4[i] + b[3] * a2[i];
+        for (int i = 0; i < EN; i++) t2[i * EN + i] += b[1];
+        mat_mul(a, t2, u);
+        for (int i = 0; i < EN * EN; i++) t[i] = b[12] * a6[i] + b[10] * a4[i] + b[8] * a2[i];
+        mat_mul(a6, t, v);
+        for (int i = 0; i < EN * EN; i++) v[i] += b[6] * a6[i] + b[4] * a4[i] + b[2] * a2[i];
+        for (int i = 0; i < EN; i++) v[i * EN + i] += b[0];
+    } else {
+        /* U = A sum_k b_(2k+1) A^(2k), V = sum_k b_(2k) A^(2k), with the even powers at hand */
+        const double *even[5] = {a, a2, a4, a6, a8};     /* even[0] unused */
+        for (int i = 0; i < EN * EN; i++) { t[i] = 0.0; v[i] = 0.0; }
+        for (int i = 0; i < EN; i++) { t[i * EN + i] = b[1]; v[i * EN + i] = b[0]; }
+        for (int k = 1; 2 * k <= m - 1; k++)
+            for (int i = 0; i < EN * EN; i++) { t[i] += b[2 * k + 1] * even[k][i]; v[i] += b[2 * k] * even[k][i]; }
+        mat_mul(a, t, u);
+    }
+    if (pade_solve(u, v, out) != 0) return -1;
+    for (int k = 0; k < s; k++) {
+        mat_mul(out, out, t);
+        for (int i = 0; i < EN * EN; i++) out[i] = t[i];
+    }
+    for (int i = 0; i < EN * EN; i++) if (!isfinite(out[i])) return -1;
+    return 0;
+}
+
+/*
+ * hs_cylinder_step -- components/cylinder.py, DoubleActingCylinder.step (exponential Rosenbrock-Euler
+ * sub-steps on the augmented matrix [[J, f], [0, 0]] dt) and what the adapter publishes of the new state
+ * (components/adapters/Cylinder.py, _publish). The derivative, the Jacobian and the published values are
+ * the Python form's expressions in its order; the exponential is hs_expm6.
+ * hs_cylinder_outputs -- the published values alone, of a given state (the same code: tested to the bit).
+ */
+/* the cylinder's constants (DoubleActingCylinder.__init__) */
+enum { C_AA, C_AB, C_VA0, C_VB0, C_BETA, C_MP, C_BP, C_FC, C_VS, C_CI, C_STROKE, C_KST, C_BST, C_CAV, C_PVAP,
+       C_WCAV, C_HMAX, C_MAX_SUBSTEPS, C_COUNT };
+/* the load port (components/interfaces.py, TranslationalLoadPort, in its field order) */
+enum { L_F, L_K, L_B, L_M, L_Y, L_V, L_DFDT, L_TAU, L_COUNT };
+/* the step's inputs: step size, the flow ports' tau_lin, the state, port A, port B, the load */
+enum { CI_H = 0, CI_TAU = 1, CI_X = 2, CI_A = 6, CI_B = CI_A + P_COUNT, CI_LOAD = CI_B + P_COUNT,
+       CI_COUNT = CI_LOAD + L_COUNT };
+/* the outputs: the new state, then CylinderKernel.NAMES (components/adapters/kernels.py), the sub-steps */
+enum { CO_X = 0, CO_PA = 4, CO_PB, CO_PL, CO_Y, CO_V, CO_VCAVA, CO_VCAVB, CO_F, CO_DPA, CO_DPB, CO_N, CO_COUNT };
+
+typedef struct {
+    const double *c, *qa, *qb, *load;
+    double tau_lin;
+} Cyl;
+
+/* DoubleActingCylinder.chamber_pressure: P(p~) and dP/dp~ */
+static void chamber_pressure(const double *c, double p_liq, double *p, double *slope) {
+    if (c[C_CAV] == 0.0) { *p = p_liq; *slope = 1.0; return; }
+    double d = p_liq - c[C_PVAP], w = c[C_WCAV];
+    if (d >= w) { *p = p_liq; *slope = 1.0; return; }
+    if (d <= -w) { *p = c[C_PVAP]; *slope = 0.0; return; }
+    *p = c[C_PVAP] + (d + w) * (d + w) / (4.0 * w);
+    *slope = (d + w) / (2.0 * w);
+}
+
+/* FlowPort._edges, .flow, .slope, .rate (the orifice form, or the linear one) */
+static void edges(const double *q, double tau_lin, double tau, double *ks, double *kt) {
+    double dt = tau - tau_lin;
+    *ks = py_max(q[P_K_S] + q[P_DKS_DT] * dt, 0.0);
+    *kt = py_max(q[P_K_T] + q[P_DKT_DT] * dt, 0.0);
+}
+
+static double port_flow(const double *q, double tau_lin, double p, double tau) {
+    if (q[P_ORIFICE] != 0.0) {
+        double ks, kt;
+        edges(q, tau_lin, tau, &ks, &kt);
+        double r2 = q[P_P_TR] * q[P_P_TR];
+        double ds = q[P_P_S] - p, dt = p - q[P_P_T];
+        return ks * ds * pow(ds * ds + r2, -0.25) - kt * dt * pow(dt * dt + r2, -0.25);
+    }
+    return q[P_Q] + q[P_DQ_DP] * (p - q[P_P_LIN]) + q[P_DQ_DT] * (tau - tau_lin);
+}
+
+static double port_flow_slope(const double *q, double tau_lin, double p, double tau) {
+    if (q[P_ORIFICE] != 0.0) {
+        double ks, kt;
+        edges(q, tau_lin, tau, &ks, &kt);
+        double r2 = q[P_P_TR] * q[P_P_TR];
+        double ds = q[P_P_S] - p, dt = p - q[P_P_T];
+        double gs = (0.5 * ds * ds + r2) * pow(ds * ds + r2, -1.25);
+        double gt = (0.5 * dt * dt + r2) * pow(dt * dt + r2, -1.25);
+        return -ks * gs - kt * gt;
+    }
+    return q[P_DQ_DP];
+}
+
+static double port_flow_rate(const double *q, double tau_lin, double p, double tau) {
+    if (q[P_ORIFICE] != 0.0) {
+        double dt = tau - tau_lin;
+        double r2 = q[P_P_TR] * q[P_P_TR];
+        double ds = q[P_P_S] - p, dtk = p - q[P_P_T];
+        double rs = q[P_K_S] + q[P_DKS_DT] * dt > 0.0 ? q[P_DKS_DT] : 0.0;
+        double rt = q[P_K_T] + q[P_DKT_DT] * dt > 0.0 ? q[P_DKT_DT] : 0.0;
+        return rs * ds * pow(ds * ds + r2, -0.25) - rt * dtk * pow(dtk * dtk + r2, -0.25);
+    }
+    return q[P_DQ_DT];
+}
+
+/* DoubleActingCylinder._derivative: (dp~_A, dp~_B, v') with the terms its Jacobian needs */
+typedef struct { double dpa, dpb, acc, pa, sa, pb, sb, va, vb, ka, kb, da, db, dfr, kst, bst, m; } Deriv;
+
+static void cyl_derivative(const Cyl *z, double x0, double x1, double y, double v, double tau, Deriv *d) {
+    const double *c = z->c, *load = z->load;
+    double aa = c[C_AA], ab = c[C_AB];
+    chamber_pressure(c, x0, &d->pa, &d->sa);
+    chamber_pressure(c, x1, &d->pb, &d->sb);
+    d->va = c[C_VA0] + aa * y;
+    d->vb = c[C_VB0] - ab * y;
+    d->ka = c[C_BETA] / d->va;
+    d->kb = c[C_BETA] / d->vb;
+    double leak = c[C_CI] * (d->pa - d->pb);
+    d->dpa = d->ka * (port_flow(z->qa, z->tau_lin, d->pa, tau) - aa * v - leak);
+    d->dpb = d->kb * (port_flow(z->qb, z->tau_lin, d->pb, tau) + ab * v + leak);
+    d->da = c[C_CAV] != 0.0 ? py_max(0.0, c[C_PVAP] - x0) : 0.0;
+    d->db = c[C_CAV] != 0.0 ? py_max(0.0, c[C_PVAP] - x1) : 0.0;
+    d->dpa += d->da * aa * v / d->va;
+    d->dpb -= d->db * ab * v / d->vb;
+    /* friction */
+    double th = tanh(v / c[C_VS]);
+    double fr = c[C_BP] * v + c[C_FC] * th;
+    d->dfr = c[C_BP] + c[C_FC] * (1.0 - th * th) / c[C_VS];
+    /* stop_force */
+    double fst = 0.0, stroke = c[C_STROKE];
+    d->kst = 0.0; d->bst = 0.0;
+    if (y > stroke) { fst = c[C_KST] * (y - stroke) + c[C_BST] * v; d->kst = c[C_KST]; d->bst = c[C_BST]; }
+    else if (y < -stroke) { fst = c[C_KST] * (y + stroke) + c[C_BST] * v; d->kst = c[C_KST]; d->bst = c[C_BST]; }
+    d->m = c[C_MP] + load[L_M];
+    double force = load[L_F] + load[L_K] * (y - load[L_Y]) + load[L_B] * (v - load[L_V]) + load[L_DFDT] * (tau - load[L_TAU]);
+    d->acc = (aa * d->pa - ab * d->pb - fr - force - fst) / d->m;
+}
+
+/* the adapter's _publish of state x (tau = h for the pressure rates) */
+static void cyl_outputs(const Cyl *z, const double *x, double h, double *out) {
+    const double *c = z->c;
+    double pa, sa, pb, sb;
+    chamber_pressure(c, x[0], &pa, &sa);
+    chamber_pressure(c, x[1], &pb, &sb);
+    double y = x[2], v = x[3];
+    out[CO_PA] = pa; out[CO_PB] = pb; out[CO_PL] = pa - pb; out[CO_Y] = y; out[CO_V] = v;
+    if (c[C_CAV] == 0.0) { out[CO_VCAVA] = 0.0; out[CO_VCAVB] = 0.0; }
+    else {
+        double va = c[C_VA0] + c[C_AA] * y, vb = c[C_VB0] - c[C_AB] * y;
+        out[CO_VCAVA] = py_max(0.0, c[C_PVAP] - x[0]) * va / c[C_BETA];
+        out[CO_VCAVB] = py_max(0.0, c[C_PVAP] - x[1]) * vb / c[C_BETA];
+    }
+    out[CO_F] = c[C_AA] * pa - c[C_AB] * pb - c[C_FC] * tanh(v / c[C_VS]);
+    Deriv d;
+    cyl_derivative(z, x[0], x[1], y, v, h, &d);
+    out[CO_DPA] = d.dpa * d.sa;
+    out[CO_DPB] = d.dpb * d.sb;
+}
+
+int hs_cylinder_outputs(const double *c, const double *in, double *out) {
+    Cyl z = {c, in + CI_A, in + CI_B, in + CI_LOAD, in[CI_TAU]};
+    for (int i = 0; i < 4; i++) out[CO_X + i] = in[CI_X + i];
+    cyl_outputs(&z, in + CI_X, in[CI_H], out);
+    out[CO_N] = 0.0;
+    return 0;
+}
+
+int hs_cylinder_step(const double *c, const double *in, double *out) {
+    Cyl z = {c, in + CI_A, in + CI_B, in + CI_LOAD, in[CI_TAU]};
+    double h = in[CI_H], h_max = c[C_HMAX];
+    /* integrators.substeps */
+    double ratio = h_max > 0.0 ? h / h_max : INFINITY;
+    if (!(ratio <= c[C_MAX_SUBSTEPS])) return -1;
+    double nc = ceil(ratio - 1e-9);
+    long ns = nc > 1.0 ? (long)nc : 1;
+    double dt = h / (double)ns;
+    double aa = c[C_AA], ab = c[C_AB], ci = c[C_CI];
+    double x0 = in[CI_X], x1 = in[CI_X + 1], y = in[CI_X + 2], v = in[CI_X + 3], tau = 0.0;
+    Mat aug, e;
+    for (int i = 0; i < EN * EN; i++) aug[i] = 0.0;
+    for (long i = 0; i < ns; i++) {
+        Deriv d;
+        cyl_derivative(&z, x0, x1, y, v, tau, &d);
+        double j00 = d.ka * (port_flow_slope(z.qa, z.tau_lin, d.pa, tau) - ci) * d.sa;
+        double j02 = -d.dpa * aa / d.va;
+        double j03 = -d.ka * aa;
+        double j11 = d.kb * (port_flow_slope(z.qb, z.tau_lin, d.pb, tau) - ci) * d.sb;
+        double j12 = d.dpb * ab / d.vb;
+        double j13 = d.kb * ab;
+        if (d.da > 0.0) {
+            j00 -= aa * v / d.va;
+            j02 -= d.da * aa * v * aa / (d.va * d.va);
+            j03 += d.da * aa / d.va;
+        }
+        if (d.db > 0.0) {
+            j11 += ab * v / d.vb;
+            j12 -= d.db * ab * v * ab / (d.vb * d.vb);
+            j13 -= d.db * ab / d.vb;
+        }
+        double *r0 = aug, *r1 = aug + EN, *r2 = aug + 2 * EN, *r3 = aug + 3 * EN;
+        r0[0] = j00 * dt; r0[1] = d.ka * ci * d.sb * dt; r0[2] = j02 * dt; r0[3] = j03 * dt;
+        r0[4] = d.ka * port_flow_rate(z.qa, z.tau_lin, d.pa, tau) * dt; r0[5] = d.dpa * dt;
+        r1[0] = d.kb * ci * d.sa * dt; r1[1] = j11 * dt; r1[2] = j12 * dt; r1[3] = j13 * dt;
+        r1[4] = d.kb * port_flow_rate(z.qb, z.tau_lin, d.pb, tau) * dt; r1[5] = d.dpb * dt;
+        r2[3] = dt; r2[5] = v * dt;
+        r3[0] = aa / d.m * d.sa * dt; r3[1] = -ab / d.m * d.sb * dt;
+        r3[2] = -(z.load[L_K] + d.kst) / d.m * dt; r3[3] = -(d.dfr + z.load[L_B] + d.bst) / d.m * dt;
+        r3[4] = -z.load[L_DFDT] / d.m * dt; r3[5] = d.acc * dt;
+        aug[4 * EN + 5] = dt;
+        if (hs_expm6(aug, e) != 0) return -1;
+        x0 += e[0 * EN + 5]; x1 += e[1 * EN + 5]; y += e[2 * EN + 5]; v += e[3 * EN + 5]; tau += e[4 * EN + 5];
+    }
+    out[CO_X] = x0; out[CO_X + 1] = x1; out[CO_X + 2] = y; out[CO_X + 3] = v;
+    cyl_outputs(&z, out + CO_X, h, out);
+    for (int i = 0; i < CO_N; i++) if (!isfinite(out[i])) return -1;
+    out[CO_N] = (double)ns;
+    return 0;
+}

@@ -117,3 +117,145 @@ def test_adapters_with_their_kernels_publish_the_python_outputs(lib, monkeypatch
     with_kernel = _stepped(name, lib, monkeypatch, True, 5)
     without = _stepped(name, lib, monkeypatch, False, 5)
     assert with_kernel == without
+
+
+# --- the cylinder: its exponential is the kernel's own, so the step is compared to a tolerance -------------
+def _cylinder_case(rng: random.Random, cavitation: bool):
+    from components.cylinder import DoubleActingCylinder, default_parameters as cylinder_parameters
+    from components.interfaces import TranslationalLoadPort
+
+    cyl = DoubleActingCylinder(cylinder_parameters(
+        cavitation=1.0 if cavitation else 0.0, internal_leakage=rng.choice([0.0, 1e-13]),
+        max_internal_step=rng.choice([1e-4, 2.5e-5])))
+    h = rng.choice([1e-4, 5e-5, 2e-4])
+    tau_q, tau_f = rng.choice([0.0, h]), rng.choice([0.0, h])
+    low = -2e5 if cavitation else 0.0
+    x = [rng.uniform(low, 7e6), rng.uniform(low, 7e6), rng.uniform(-0.9, 0.9) * cyl.stroke, rng.uniform(-0.05, 0.05)]
+    forms = rng.choice([(True, True), (False, False), (True, False)])
+    qa, qb = _port(rng, forms[0], tau_q), _port(rng, forms[1], tau_q)
+    load = TranslationalLoadPort(rng.uniform(-2e3, 2e3), rng.choice([0.0, 1e6, 5e7]), rng.uniform(0, 2e3),
+                                 rng.uniform(0, 20), x[2] + rng.uniform(-1e-4, 1e-4), x[3], rng.uniform(-1e5, 1e5),
+                                 tau_f)
+    fields = (load.force, load.stiffness, load.damping, load.mass, load.y_lin, load.v_lin, load.dforce_dt, tau_f)
+    return cyl, h, tau_q, x, qa, qb, load, fields
+
+
+def _cylinder_published(cyl, x, h, qa, qb, load) -> list[float]:
+    """What the Cylinder adapter's _publish computes of state ``x`` (the Python form)."""
+    pa, pb = cyl.pressures(x)
+    return [pa, pb, pa - pb, x[2], x[3], *cyl.cavity_volumes(x), cyl.actuator_force(x),
+            *cyl.pressure_rates(x, h, qa, qb, load)]
+
+
+@pytest.mark.parametrize("cavitation", [False, True])
+def test_cylinder_kernel_publishes_the_python_floats_of_a_state(lib, cavitation):
+    from components.adapters.kernels import CylinderKernel
+
+    rng = random.Random(7 + cavitation)
+    for case in range(400):
+        cyl, h, tau_q, x, qa, qb, load, fields = _cylinder_case(rng, cavitation)
+        kernel = CylinderKernel(lib, cyl)
+        state, named = kernel.outputs_of(h, tau_q, x, _fields(qa), _fields(qb), fields)
+        got = [v for _, v in named]
+        assert state == x
+        assert _bits(got) == _bits(_cylinder_published(cyl, x, h, qa, qb, load)), f"case {case}"
+
+
+def _expm6(lib, a):
+    import ctypes
+
+    import numpy as np
+
+    a = np.ascontiguousarray(a, dtype=float)
+    out = np.empty((6, 6))
+    d = ctypes.POINTER(ctypes.c_double)
+    assert lib.hs_expm6(a.ctypes.data_as(d), out.ctypes.data_as(d)) == 0
+    return out
+
+
+@pytest.mark.parametrize("scale", [1e-4, 1e-2, 0.3, 1.0, 5.0, 30.0])
+def test_expm6_against_the_exponential_of_a_symmetric_matrix(lib, scale):
+    """exp(Q diag(l) Q^T) = Q diag(exp(l)) Q^T: a closed form independent of either Pade code."""
+    import numpy as np
+
+    rng = np.random.default_rng(int(scale * 1e4))
+    worst = 0.0
+    for _ in range(200):
+        q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        lam = rng.normal(size=6) * scale
+        a = (q * lam) @ q.T
+        want = (q * np.exp(lam)) @ q.T
+        worst = max(worst, np.linalg.norm(_expm6(lib, a) - want) / np.linalg.norm(want))
+    assert worst < 50 * np.finfo(float).eps * max(1.0, scale)
+
+
+def test_expm6_on_the_cylinders_own_matrices_against_50_digits(lib):
+    """The augmented matrices the cylinder's step builds (Jacobians from DoubleActingCylinder.rhs on random
+    states, ports and loads; they mix Pa, m and m/s): the last column, the step's increment, against mpmath's
+    exponential at 50 digits: the kernel's own Pade is at least as accurate as scipy.linalg.expm, which the
+    Python form calls (its median and its worst error are no larger), and within 2e-11 of the step."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 50
+    rng = random.Random(11)
+    errors, errors_scipy = [], []
+    for case in range(250):
+        cyl, h, tau_q, x, qa, qb, load, _ = _cylinder_case(rng, rng.random() < 0.5)
+        f, j = cyl.rhs(np.array(x), 0.0, qa, qb, load)
+        dt = min(h, cyl.h_max)
+        aug = np.zeros((6, 6))
+        aug[:5, :5] = j * dt
+        aug[:5, 5] = f * dt
+        exact = np.array(mp.expm(mp.matrix(aug.tolist())).tolist(), dtype=float)[:5, 5]
+        scale = np.abs(exact) + np.abs(aug[:5, 5]) + 1e-300
+        err = float(np.max(np.abs(_expm6(lib, aug)[:5, 5] - exact) / scale))
+        err_scipy = float(np.max(np.abs(expm(aug)[:5, 5] - exact) / scale))
+        errors.append(err)
+        errors_scipy.append(err_scipy)
+    # measured: kernel median 1.7e-15, worst 7.1e-12; scipy median 2.1e-13, worst 9.2e-11
+    assert np.median(errors) <= np.median(errors_scipy) and max(errors) <= max(errors_scipy)
+    assert max(errors) < 2e-11, (max(errors), max(errors_scipy))
+
+
+@pytest.mark.parametrize("cavitation", [False, True])
+def test_cylinder_kernel_steps_as_the_python_form(lib, cavitation):
+    from components.adapters.kernels import CylinderKernel
+
+    rng = random.Random(21 + cavitation)
+    worst = 0.0
+    for case in range(300):
+        cyl, h, tau_q, x, qa, qb, load, fields = _cylinder_case(rng, cavitation)
+        want = [float(c) for c in cyl.step(x, h, qa, qb, load)]
+        got, named = CylinderKernel(lib, cyl).step(h, tau_q, x, _fields(qa), _fields(qb), fields)
+        # each state against its own scale: the pressures' range, the stroke, a velocity of 0.1 m/s
+        scales = (7e6, 7e6, cyl.stroke, 0.1)
+        worst = max(worst, max(abs(g - w) / s for g, w, s in zip(got, want, scales)))
+        assert _bits([v for _, v in named]) == _bits(_cylinder_published(cyl, got, h, qa, qb, load))
+    assert worst < 1e-12, worst
+
+
+def test_cylinder_kernel_declines_a_step_beyond_the_substep_limit(lib):
+    from components.adapters.kernels import CylinderKernel
+
+    rng = random.Random(3)
+    cyl, h, tau_q, x, qa, qb, load, fields = _cylinder_case(rng, False)
+    cyl.h_max = 1e-9
+    with pytest.raises(SubstepLimitError):
+        cyl.step(x, 1.0, qa, qb, load)
+    assert CylinderKernel(lib, cyl).step(1.0, tau_q, x, _fields(qa), _fields(qb), fields) is None
+
+
+def _stepped_floats(name, lib, monkeypatch, use_kernel: bool, seed: int) -> list[list[float]]:
+    """:func:`_stepped` for an adapter whose kernel is compared to a tolerance: the outputs as floats."""
+    return [list(struct.unpack(f"{len(b) // 8}d", b)) for b in _stepped(name, lib, monkeypatch, use_kernel, seed)]
+
+
+def test_cylinder_adapter_with_its_kernel_publishes_the_python_outputs(lib, monkeypatch):
+    import numpy as np
+
+    with_kernel = np.array(_stepped_floats("Cylinder", lib, monkeypatch, True, 5))
+    without = np.array(_stepped_floats("Cylinder", lib, monkeypatch, False, 5))
+    span = np.ptp(without, axis=0) + np.abs(without).max(axis=0) * 1e-3 + 1e-30
+    assert np.max(np.abs(with_kernel - without) / span) < 1e-9
