@@ -91,8 +91,11 @@ from ..registry import Var  # noqa: F401  (the adapters' variable type; the tabl
 #: the value reference of the guard's link call (``HS_LINK_VR`` in components/native/guard_common.h): a set
 #: of (address, length) that hands this instance the guard's exchange block; never a variable of an FMU
 LINK_VR = 2147480000
-#: the block's control words after its values (guard_common.h: ``XW_PENDING``, ``XW_FRESH``, ``XW_ACK``)
-XW_PENDING, XW_FRESH, XW_ACK, XW_WORDS = 0, 1, 2, 3
+#: the block's control words after its values (guard_common.h: ``XW_PENDING``, ``XW_FRESH``, ``XW_ACK``, and
+#: ``XW_STEP_FN``, ``XW_SELF``: the addresses of :func:`_direct_step` and of the instance, for the direct step)
+XW_PENDING, XW_FRESH, XW_ACK, XW_STEP_FN, XW_SELF, XW_WORDS = 0, 1, 2, 3, 4, 5
+#: what :func:`_direct_step` adds to the step's status when the step left log messages for the guard to flush
+DIRECT_FLUSH = 8
 
 
 class FMUInputError(ValueError):
@@ -129,6 +132,27 @@ def start_values(resources: str | None) -> dict[str, float]:
 
 #: what do_step returns when the step succeeded (pythonfmu: True; pythonfmu3: a result with status ok)
 _STEP_OK = Fmi3StepResult() if FMI_VERSION == 3 else True
+
+
+def _direct_step(slave, current_time: float, step_size: float) -> int:
+    """A step called by the guard directly (guard_common.h, "the direct step"), not through pythonfmu's
+    ``doStep``: the step's FMI status (0 OK, 2 Discard, 3 Error), plus :data:`DIRECT_FLUSH` if it left
+    messages in the log queue (the guard then has pythonfmu deliver them, as after any call).  An exception
+    is logged as pythonfmu logs one (the step then fails with Error)."""
+    try:
+        result = slave.do_step(current_time, step_size)
+        if FMI_VERSION == 3:
+            status = int(result.status)
+            status = 3 if status >= 3 else status
+        else:
+            status = 0 if result else 2
+    except BaseException as exc:            # as pythonfmu's doStep: logged, the step fails
+        import traceback
+
+        text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        slave.log(f"[doStep] {text}", Status.error)
+        status = 3
+    return status + (DIRECT_FLUSH if slave.log_queue else 0)
 
 
 #: adapter class -> its pythonfmu variable table (value reference -> variable), made by its first instance:
@@ -476,6 +500,11 @@ class HydroSlave(_RuntimeSlave):
             return
         self._x_in, self._x_out, self._x_pending, self._x_fresh = layout
         block = (ctypes.c_double * (n + XW_WORDS)).from_address(address)
+        # the direct step: the guard calls _direct_step(self, t, h) itself, not through pythonfmu's doStep (both
+        # addresses borrowed: the function lives with the module, the instance as long as pythonfmu keeps it,
+        # and the guard links again after every instantiation and reset)
+        block[n + XW_STEP_FN] = float(id(_direct_step))
+        block[n + XW_SELF] = float(id(self))
         block[n + XW_ACK] = float(n)
         self._xblock = block
 

@@ -556,6 +556,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     }
     if (!inputs_finite(&G->b, G->iname, t)) { G->b.busy = 1; return (fmi2Status)finish(&G->b, HS_ERROR, "fmi2DoStep"); }
     G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
+    if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
+        G->b.busy = 1;
+        int code = direct_step(&G->b, t, h);
+        if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi2DoStep: the call of the step into Python failed");
+        else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu delivers the step's log messages after any call */
+            const fmi2ValueReference none[1] = {0};
+            fmi2Real unused[1];
+            p_fmi2GetReal(G->inner, none, 0, unused);
+        }
+        int s = code < 0 ? HS_ERROR : (code & 7);
+        if (s == HS_OK) G->b.last_time = t + h;
+        else if (s == HS_DISCARD) G->b.last_time = t;
+        G->b.direct_used = 1;
+        return (fmi2Status)finish(&G->b, s, "fmi2DoStep");
+    }
+    G->b.direct_used = 0;                   /* pythonfmu's own lastSuccessfulTime is current again */
     return FINISH("fmi2DoStep", p_fmi2DoStep(G->inner, t, h, noSetPrior));
 }
 
@@ -573,6 +589,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *
     ROUTE(fmi2GetRealStatus, (c, k, v));
     STATUS_BEGIN("fmi2GetRealStatus", v)
     if (k != fmi2LastSuccessfulTime || G->b.state == ST_BROKEN) return fmi2Discard;
+    if (G->b.direct_used) { *v = G->b.last_time; return fmi2OK; }   /* the direct steps' own record */
     return p_fmi2GetRealStatus(G->inner, k, v) == fmi2OK ? fmi2OK : fmi2Discard;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {

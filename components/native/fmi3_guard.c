@@ -607,6 +607,22 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return (fmi3Status)finish(&G->b, HS_ERROR, "fmi3DoStep");
     }
     G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
+    if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
+        G->b.busy = 1;
+        int code = direct_step(&G->b, currentCommunicationPoint, communicationStepSize);
+        if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi3DoStep: the call of the step into Python failed");
+        else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu3 delivers the step's log messages after any call */
+            const fmi3ValueReference none[1] = {0};
+            fmi3Float64 unused[1];
+            p_fmi3GetFloat64(G->inner, none, 0, unused, 0);
+        }
+        int s = code < 0 ? HS_ERROR : (code & 7);
+        /* as pythonfmu3: the end of the step if it succeeded, else its start; no events, no early return */
+        *lastSuccessfulTime = s == HS_OK ? currentCommunicationPoint + communicationStepSize : currentCommunicationPoint;
+        *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;
+        G->b.direct_used = 1;
+        return (fmi3Status)finish(&G->b, s, "fmi3DoStep");
+    }
     return FINISH("fmi3DoStep", p_fmi3DoStep(G->inner, currentCommunicationPoint, communicationStepSize,
                                             noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
                                             earlyReturn, lastSuccessfulTime));

@@ -89,7 +89,7 @@ static const char *const VAR_UNITS[] = HS_VAR_UNITS;
 /* ---- what both guards' instance records start with ------------------------------------------------- */
 /* the exchange block's control words after its values: inputs written that the adapter has not taken, the
    outputs of the adapter's last step are in the block, the adapter's acknowledgement of the link call */
-enum { XW_PENDING = 0, XW_FRESH = 1, XW_ACK = 2, XW_WORDS = 3 };
+enum { XW_PENDING = 0, XW_FRESH = 1, XW_ACK = 2, XW_STEP_FN = 3, XW_SELF = 4, XW_WORDS = 5 };
 typedef struct GuardBase {
     int state;            /* one ST_ bit */
     int busy;             /* inside a call into pythonfmu(3) or the host's logger: a nested call is refused */
@@ -103,6 +103,11 @@ typedef struct GuardBase {
        Its outputs are those Python wrote at the end of its last step (``XW_FRESH``). */
     int inputs_known;
     int linked;           /* the adapter took the block's address (HS_LINK_VR) and acknowledged it */
+    /* the direct step (see "the direct step" below): the adapter's step function and instance (borrowed
+       Python objects), whether the last step was direct, and the end of the last successful direct step */
+    void *direct_fn, *direct_self;
+    int direct_used;
+    double last_time;
     double value[N_VARS + XW_WORDS];
 } GuardBase;
 
@@ -476,6 +481,9 @@ static void base_attach(GuardBase *b, int loggingOn, void (*say)(GuardBase *, in
     b->say = say;
     b->inputs_known = 0;
     b->linked = 0;
+    b->direct_fn = b->direct_self = NULL;
+    b->direct_used = 0;
+    b->last_time = 0.0;
 }
 
 /* ---- the inputs: finite-value check at each step, no Python work for a value that did not change ----- */
@@ -536,14 +544,81 @@ static int exchange_enabled(void) {
 static int link_values(GuardBase *b, double v[2]) {
     uintptr_t a = (uintptr_t)b->value;
     b->linked = 0;
-    b->value[N_VARS + XW_PENDING] = b->value[N_VARS + XW_FRESH] = b->value[N_VARS + XW_ACK] = 0.0;
+    b->direct_fn = b->direct_self = NULL;
+    for (int w = 0; w < XW_WORDS; w++) b->value[N_VARS + w] = 0.0;
     if (!exchange_enabled() || (uint64_t)a >= ((uint64_t)1 << 53)) return 0;
     v[0] = (double)a;
     v[1] = (double)N_VARS;
     return 1;
 }
-/* after the link call: the adapter wrote the block's length into XW_ACK */
-static void link_took(GuardBase *b) { b->linked = b->value[N_VARS + XW_ACK] == (double)N_VARS; }
+/* ---- the direct step: a step called in Python without pythonfmu(3)'s doStep ------------------------- */
+/* pythonfmu(3)'s doStep looks the method up by name, builds its arguments from a format, checks the result's
+   attributes and scans the log queue, about 1 us per step (docs/performance.md).  When the adapter handed
+   over its step function and instance with the link (XW_STEP_FN, XW_SELF), a step in step mode calls
+   ``_direct_step(instance, t, h)`` (components/adapters/base.py) through the Python C API, resolved at run
+   time from the libpython already loaded; it returns the step's status, plus HS_DIRECT_FLUSH when the step
+   left log messages, which a zero-length get through pythonfmu(3) then delivers (pythonfmu delivers its log
+   queue after every call).  The guard answers fmi2LastSuccessfulTime / fmi3DoStep's lastSuccessfulTime for
+   such steps itself.  HYDROSERVO_DIRECT_STEP=0 turns it off (every step through pythonfmu(3)); so does the
+   exchange block's switch. */
+#define HS_DIRECT_FLUSH 8
+typedef void *HsPy;
+static int (*hs_gil_ensure)(void) = NULL;            /* PyGILState_Ensure; PyGILState_STATE is an enum */
+static void (*hs_gil_release)(int) = NULL;
+static HsPy (*hs_float)(double) = NULL;               /* PyFloat_FromDouble */
+static HsPy (*hs_call)(HsPy, ...) = NULL;             /* PyObject_CallFunctionObjArgs */
+static long (*hs_as_long)(HsPy) = NULL;               /* PyLong_AsLong */
+static void (*hs_decref)(HsPy) = NULL;                /* Py_DecRef */
+static void (*hs_err_clear)(void) = NULL;             /* PyErr_Clear */
+static int g_py_api = 0;
+static pthread_once_t g_py_api_once = PTHREAD_ONCE_INIT;
+static void resolve_py_api(void) {
+    hs_gil_ensure = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    hs_gil_release = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    hs_float = (HsPy(*)(double))dlsym(RTLD_DEFAULT, "PyFloat_FromDouble");
+    hs_call = (HsPy(*)(HsPy, ...))dlsym(RTLD_DEFAULT, "PyObject_CallFunctionObjArgs");
+    hs_as_long = (long (*)(HsPy))dlsym(RTLD_DEFAULT, "PyLong_AsLong");
+    hs_decref = (void (*)(HsPy))dlsym(RTLD_DEFAULT, "Py_DecRef");
+    hs_err_clear = (void (*)(void))dlsym(RTLD_DEFAULT, "PyErr_Clear");
+    g_py_api = hs_gil_ensure && hs_gil_release && hs_float && hs_call && hs_as_long && hs_decref && hs_err_clear;
+}
+static int direct_enabled(void) {
+    const char *env = getenv("HYDROSERVO_DIRECT_STEP");
+    if (env && env[0] == '0') return 0;
+    pthread_once(&g_py_api_once, resolve_py_api);
+    return g_py_api;
+}
+
+/* the adapter's step called directly: its code (status, plus HS_DIRECT_FLUSH), or -1 if the call into Python
+   itself failed (no result: the step counts as failed) */
+static int direct_step(GuardBase *b, double t, double h) {
+    int gil = hs_gil_ensure();
+    HsPy ft = hs_float(t), fh = hs_float(h);
+    int code = -1;
+    if (ft && fh) {
+        HsPy r = hs_call((HsPy)b->direct_fn, (HsPy)b->direct_self, ft, fh, (HsPy)NULL);
+        if (r) {
+            long v = hs_as_long(r);
+            hs_decref(r);
+            if (v >= 0 && v < 16) code = (int)v;
+        }
+    }
+    if (ft) hs_decref(ft);
+    if (fh) hs_decref(fh);
+    if (code < 0) hs_err_clear();
+    hs_gil_release(gil);
+    return code;
+}
+
+/* after the link call: the adapter wrote the block's length into XW_ACK, and the direct step's objects */
+static void link_took(GuardBase *b) {
+    b->linked = b->value[N_VARS + XW_ACK] == (double)N_VARS;
+    double fn = b->value[N_VARS + XW_STEP_FN], self = b->value[N_VARS + XW_SELF];
+    if (b->linked && fn > 0.0 && self > 0.0 && direct_enabled()) {
+        b->direct_fn = (void *)(uintptr_t)fn;
+        b->direct_self = (void *)(uintptr_t)self;
+    }
+}
 
 /* a get answered from the block: step mode, linked, only inputs (known) and outputs (written by the last
    step), checked references; 1 if answered */

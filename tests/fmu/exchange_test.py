@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import random
+import struct
 import zlib
 
 import pytest
@@ -23,13 +24,15 @@ FMUS_WITH_INPUTS = [name for name, inputs in INPUTS.items() if inputs]
 STEP = 1e-4
 
 
-def _start(edition, name, instance, exchange: bool):
+def _start(edition, name, instance, exchange: bool, direct: bool = True):
     os.environ["HYDROSERVO_EXCHANGE"] = "1" if exchange else "0"     # read by the guard at instantiation
+    os.environ["HYDROSERVO_DIRECT_STEP"] = "1" if direct else "0"
     try:
         s, vr = open_slave(edition.dir, name, instance)
         instantiate(s)
     finally:
         os.environ.pop("HYDROSERVO_EXCHANGE", None)
+        os.environ.pop("HYDROSERVO_DIRECT_STEP", None)
     enter_initialization(s)
     s.exitInitializationMode()
     return s, vr
@@ -40,7 +43,7 @@ def _script(seed: int, n_ops: int) -> list[tuple]:
     ops = []
     for _ in range(n_ops):
         ops.append(rng.choices(["step", "inputs", "read", "read_inputs", "read_param", "get_state", "set_state",
-                                "reset", "steps"], weights=[6, 5, 4, 1, 0.5, 1, 1, 0.3, 1])[0])
+                                "reset", "steps", "status"], weights=[6, 5, 4, 1, 0.5, 1, 1, 0.3, 1, 0.5])[0])
     return [(op, rng.random()) for op in ops]
 
 
@@ -56,10 +59,17 @@ def _play(s, vr, name, script) -> list:
         enter_initialization(s)
         s.exitInitializationMode()
 
+    fmi3 = hasattr(s, "enterStepMode")
     for op, x in script:
         if op == "step":
-            s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+            done = s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+            if fmi3:                # (eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime)
+                reads.append(("step", list(done)))
             t += STEP
+        elif op == "status" and not fmi3:
+            from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+            reads.append(("last", [s.getRealStatus(fmi2LastSuccessfulTime)]))
         elif op == "steps":
             for _ in range(5):
                 s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
@@ -88,9 +98,19 @@ def _play(s, vr, name, script) -> list:
             init()
             t = 0.0
     reads.append(("out", list(c.get(outs))))
+    if not fmi3:
+        from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+        s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+        reads.append(("last", [s.getRealStatus(fmi2LastSuccessfulTime)]))
     s.terminate()
     reads.append(("after_terminate", list(c.get(in_vrs + outs))))
     return reads
+
+
+def _as_bits(reads):
+    """Reads with each value as its 8 bytes (a NaN equals itself)."""
+    return [(k, [struct.pack("d", float(v)) for v in values]) for k, values in reads]
 
 
 def _outputs(s):
@@ -108,6 +128,22 @@ def _params(s):
 
 
 @pytest.mark.parametrize("name", FMUS_WITH_INPUTS)
+def test_the_direct_step_reads_what_pythonfmus_step_reads(edition, name):
+    """The guard's direct step (guard_common.h) against pythonfmu(3)'s doStep, the block on in both: every
+    read, FMI 2.0's fmi2LastSuccessfulTime and FMI 3.0's doStep results included, equal to the bit."""
+    script = _script(zlib.crc32(name.encode()) + 7 * edition.fmi, 160)
+    fast, vr = _start(edition, name, "direct_on", True, True)
+    plain, _ = _start(edition, name, "direct_off", True, False)
+    try:
+        got, want = _play(fast, vr, name, script), _play(plain, vr, name, script)
+    finally:
+        fast.freeInstance()
+        plain.freeInstance()
+    assert _as_bits(got) == _as_bits(want)
+    assert sum(kind in ("last", "step") for kind, _ in got) >= 2
+
+
+@pytest.mark.parametrize("name", FMUS_WITH_INPUTS)
 def test_the_exchange_block_reads_what_the_plain_calls_read(edition, name):
     script = _script(zlib.crc32(name.encode()) + edition.fmi, 160)
     fast, vr = _start(edition, name, "exchange_on", True)
@@ -118,6 +154,7 @@ def test_the_exchange_block_reads_what_the_plain_calls_read(edition, name):
         fast.freeInstance()
         plain.freeInstance()
     assert len(got) == len(want)
+    got, want = _as_bits(got), _as_bits(want)
     for k, (g, w) in enumerate(zip(got, want)):
         assert g == w, f"{name} FMI {edition.fmi}.0: read {k} ({g[0]}) differs: {g[1][:4]} vs {w[1][:4]}"
     assert sum(kind == "out" for kind, _ in got) > 20
@@ -138,7 +175,9 @@ def test_the_adapter_side_of_the_block_matches_the_guard_and_takes_and_writes_va
     assert int(re.search(r"#define HS_LINK_VR (\d+)u", header).group(1)) == base.LINK_VR
     words = dict(re.findall(r"(XW_\w+) = (\d+)", header))
     assert {k: int(v) for k, v in words.items()} == dict(XW_PENDING=base.XW_PENDING, XW_FRESH=base.XW_FRESH,
-                                                         XW_ACK=base.XW_ACK, XW_WORDS=base.XW_WORDS)
+                                                         XW_ACK=base.XW_ACK, XW_STEP_FN=base.XW_STEP_FN,
+                                                         XW_SELF=base.XW_SELF, XW_WORDS=base.XW_WORDS)
+    assert int(re.search(r"#define HS_DIRECT_FLUSH (\d+)", header).group(1)) == base.DIRECT_FLUSH
     s = RotationalLoad(instance_name="x", resources=None)
     s.guarded = True                         # as inside a guarded FMU (the source tree has no guard)
     n = len(s.vars)
@@ -156,3 +195,34 @@ def test_the_adapter_side_of_the_block_matches_the_guard_and_takes_and_writes_va
     assert block[n + base.XW_FRESH] == 1.0
     assert [block[vr[v.name]] for v in s.OUTPUTS] == [getattr(s, v.name) for v in s.OUTPUTS]
     assert s.omega_lin == 12.5 and block[vr["omega_lin"]] == 12.5
+
+
+def test_the_adapter_side_of_the_direct_step():
+    """What a link hands the guard for the direct step (the step function and the instance), and what
+    ``_direct_step`` returns: the status, plus DIRECT_FLUSH when the step left log messages; an exception in
+    the step is logged with its traceback and fails the step."""
+    import ctypes
+
+    from components.adapters import base
+    from components.adapters.RotationalLoad import RotationalLoad
+
+    s = RotationalLoad(instance_name="x", resources=None)
+    s.guarded = True
+    n = len(s.vars)
+    block = (ctypes.c_double * (n + base.XW_WORDS))()
+    s.set_real([base.LINK_VR, base.LINK_VR + 1], [float(ctypes.addressof(block)), float(n)])
+    assert block[n + base.XW_STEP_FN] == id(base._direct_step) and block[n + base.XW_SELF] == id(s)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    s.log_queue.clear()
+    assert base._direct_step(s, 0.0, 1e-4) == 0 and s.fmu_time == 1e-4
+    s.log("a message")
+    assert base._direct_step(s, 1e-4, 1e-4) == base.DIRECT_FLUSH
+    s.log_queue.clear()
+
+    def broken(t, h):
+        raise RuntimeError("no physics today")
+
+    s.do_step = broken
+    assert base._direct_step(s, 2e-4, 1e-4) == 3 + base.DIRECT_FLUSH
+    assert "RuntimeError: no physics today" in s.log_queue[-1].msg and "[doStep]" in s.log_queue[-1].msg
