@@ -9,6 +9,7 @@ the FMI 2.0 argument lists.  :class:`InstancePool` keeps instances between runs 
 from __future__ import annotations
 
 import ctypes
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -52,6 +53,11 @@ class FMUFile:
         if hit is None or hit.mtime != path.stat().st_mtime:
             hit = cls._cache[path] = cls(path)
         return hit
+
+
+# a forked child unpacks into a folder of its own (scenarios.extraction): its parent's may go before it does
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=FMUFile._cache.clear)
 
 
 def _holding_the_gil(function):

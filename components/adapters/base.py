@@ -500,11 +500,14 @@ class HydroSlave(_RuntimeSlave):
             return
         self._x_in, self._x_out, self._x_pending, self._x_fresh = layout
         block = (ctypes.c_double * (n + XW_WORDS)).from_address(address)
-        # the direct step: the guard calls _direct_step(self, t, h) itself, not through pythonfmu's doStep (both
-        # addresses borrowed: the function lives with the module, the instance as long as pythonfmu keeps it,
-        # and the guard links again after every instantiation and reset)
-        block[n + XW_STEP_FN] = float(id(_direct_step))
-        block[n + XW_SELF] = float(id(self))
+        # the direct step: the guard calls _direct_step(self, t, h) itself, not through pythonfmu's doStep. The
+        # guard borrows both objects: the instance lives as long as pythonfmu keeps it (the guard links again
+        # after every instantiation and reset and forgets them when pythonfmu releases it), and the instance
+        # keeps the function it handed over (a module attribute rebound later cannot free it)
+        self._direct_fn = _direct_step
+        if max(id(_direct_step), id(self)) < 2 ** 53:          # exact in a double
+            block[n + XW_STEP_FN] = float(id(self._direct_fn))
+            block[n + XW_SELF] = float(id(self))
         block[n + XW_ACK] = float(n)
         self._xblock = block
 

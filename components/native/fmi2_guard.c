@@ -342,6 +342,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     G->b.inputs_known = 0;
     G->b.linked = 0;                /* inputs set into the block die with the old Python object */
+    G->b.direct_fn = G->b.direct_self = NULL;   /* and so does the direct step's: a failed reset must not step it */
     fmi2Status s = FINISH("fmi2Reset", p_fmi2Reset(G->inner));
     if (s <= fmi2Warning) link_block(G);
     return s;
@@ -559,13 +560,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
         G->b.busy = 1;
         int code = direct_step(&G->b, t, h);
+        int flushed = HS_OK;
         if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi2DoStep: the call of the step into Python failed");
         else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu delivers the step's log messages after any call */
             const fmi2ValueReference none[1] = {0};
             fmi2Real unused[1];
-            p_fmi2GetReal(G->inner, none, 0, unused);
+            flushed = (int)p_fmi2GetReal(G->inner, none, 0, unused);
         }
         int s = code < 0 ? HS_ERROR : (code & 7);
+        if (flushed == HS_FATAL) s = HS_FATAL;        /* pythonfmu released the instance in the flush */
+        else if (flushed > HS_WARNING && s < HS_ERROR) s = HS_ERROR;
         if (s == HS_OK) G->b.last_time = t + h;
         else if (s == HS_DISCARD) G->b.last_time = t;
         G->b.direct_used = 1;

@@ -353,6 +353,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     G->b.state = ST_INSTANTIATED;   /* a failed reset leaves the instance stopped (finish) */
     G->b.inputs_known = 0;
     G->b.linked = 0;                /* inputs set into the block die with the old Python object */
+    G->b.direct_fn = G->b.direct_self = NULL;   /* and so does the direct step's: a failed reset must not step it */
     fmi3Status s = FINISH("fmi3Reset", p_fmi3Reset(G->inner));
     if (s <= fmi3Warning) link_block(G);
     return s;
@@ -610,13 +611,16 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
         G->b.busy = 1;
         int code = direct_step(&G->b, currentCommunicationPoint, communicationStepSize);
+        int flushed = HS_OK;
         if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi3DoStep: the call of the step into Python failed");
         else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu3 delivers the step's log messages after any call */
             const fmi3ValueReference none[1] = {0};
             fmi3Float64 unused[1];
-            p_fmi3GetFloat64(G->inner, none, 0, unused, 0);
+            flushed = (int)p_fmi3GetFloat64(G->inner, none, 0, unused, 0);
         }
         int s = code < 0 ? HS_ERROR : (code & 7);
+        if (flushed == HS_FATAL) s = HS_FATAL;        /* pythonfmu released the instance in the flush */
+        else if (flushed > HS_WARNING && s < HS_ERROR) s = HS_ERROR;
         /* as pythonfmu3: the end of the step if it succeeded, else its start; no events, no early return */
         *lastSuccessfulTime = s == HS_OK ? currentCommunicationPoint + communicationStepSize : currentCommunicationPoint;
         *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;

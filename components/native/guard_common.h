@@ -137,6 +137,7 @@ static int finish(GuardBase *b, int s, const char *fn) {
     if (s == HS_FATAL || s == HS_ERROR || b->error_logged) {
         int was = b->state;
         b->state = (s == HS_FATAL || was == ST_BROKEN) ? ST_BROKEN : ST_FAILED;
+        if (b->state == ST_BROKEN) b->direct_fn = b->direct_self = NULL;   /* pythonfmu released the object */
         if (was != ST_FAILED && was != ST_BROKEN)
             sayf(b, HS_ERROR, b->state == ST_BROKEN ? "%s failed fatally; this instance is stopped (free it or reset it)"
                                                    : "%s failed; this instance is stopped (free it, reset it or restore a state)",

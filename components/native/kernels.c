@@ -284,7 +284,7 @@ static double norm1(const double *a) {          /* largest column sum of |a| */
     for (int j = 0; j < EN; j++) {
         double s = 0.0;
         for (int i = 0; i < EN; i++) s += fabs(a[i * EN + j]);
-        if (s > best) best = s;
+        if (!(s <= best)) best = s;             /* a NaN is kept: the caller declines */
     }
     return best;
 }
@@ -303,7 +303,7 @@ static double abs_power_norm(const double *abs_a, int p, double scale) {
         for (int j = 0; j < EN; j++) v[j] = w[j];
     }
     double best = 0.0;
-    for (int j = 0; j < EN; j++) if (v[j] > best) best = v[j];
+    for (int j = 0; j < EN; j++) if (!(v[j] <= best)) best = v[j];
     return best;
 }
 
@@ -364,7 +364,7 @@ int hs_expm6(const double *a_in, double *out) {
                  uc9 = 6.5662862500000000e+05, uc13 = 1.2573361865339437e+19;
     for (int i = 0; i < EN * EN; i++) { a[i] = a_in[i]; abs_a[i] = fabs(a_in[i]); }
     double norm_a = norm1(a);
-    if (!isfinite(norm_a)) return -1;
+    if (!isfinite(norm_a)) return -1;           /* an entry not finite */
     mat_mul(a, a, a2);
     mat_mul(a2, a2, a4);
     mat_mul(a4, a2, a6);
@@ -386,6 +386,7 @@ int hs_expm6(const double *a_in, double *out) {
             double eta4 = d8 > d10 ? d8 : d10;
             double eta5 = eta3 < eta4 ? eta3 : eta4;
             double sc = eta5 > 0.0 ? ceil(log2(eta5 / theta13)) : 0.0;
+            if (!(sc <= 1000.0)) return -1;     /* the powers overflowed (or a NaN): the Python form decides */
             s = sc > 0.0 ? (int)sc : 0;
             s += ell(abs_a, norm_a, 13, ldexp(1.0, -s), uc13);
             if (s > 1000) return -1;

@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,7 @@ def test_a_scenario_run_leaves_no_unpacked_fmu(fmu_dir, tmp_path):
              "--out", str(tmp_path / "out"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out" / "velocity_step.csv").exists()
+    assert (tmp / f"hydroservo-fmus-{os.getuid()}").is_dir(), "the run did not unpack into its TMPDIR"
     assert _unpacked(tmp) == []
 
 
@@ -52,6 +54,8 @@ def test_a_sweep_on_local_workers_leaves_no_unpacked_fmu(fmu_dir, tmp_path):
              "--set", "stop_time=0.01", "--workers", "2", "--fmus", str(fmu_dir),
              "--out", str(tmp_path / "out"), "--quiet")
     assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "index.csv").exists()
+    assert (tmp / f"hydroservo-fmus-{os.getuid()}").is_dir(), "the workers did not unpack into their TMPDIR"
     assert _unpacked(tmp) == []
 
 
@@ -71,22 +75,31 @@ def test_a_killed_process_folder_is_removed_by_the_next_process(fmu_dir, tmp_pat
     assert _unpacked(tmp) == []
 
 
-def test_remove_stale_keeps_live_and_foreign_folders(tmp_path):
+def test_remove_stale_removes_only_folders_no_process_holds(tmp_path):
+    import fcntl
+
     host = socket.gethostname().replace("-", "_") or "host"
-    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True, check=True)
-    dead = int(done.stdout)
     folders = {
-        "dead": tmp_path / f"{host}-{dead}-abc",
-        "live": tmp_path / f"{host}-{os.getppid()}-abc",
-        "other host": tmp_path / f"elsewhere-{dead}-abc",
+        "released": tmp_path / f"{host}-12345-abc",          # its lock file, held by no one (a killed process)
+        "held": tmp_path / f"other_host-{os.getpid()}-abc",  # a live process, wherever it runs
+        "young, no lock yet": tmp_path / f"{host}-12346-abc",
+        "old, no lock": tmp_path / f"{host}-12347-abc",
         "not ours": tmp_path / "notes",
     }
     for folder in folders.values():
         (folder / "x").mkdir(parents=True)
-    removed = extraction.remove_stale(tmp_path)
-    assert removed == [folders["dead"]]
-    assert [k for k, f in folders.items() if f.exists()] == ["live", "other host", "not ours"]
+    for key in ("released", "held"):
+        (folders[key] / extraction.LOCK_FILE).write_text("")
+    old = time.time() - 2 * extraction.YOUNG_S
+    os.utime(folders["old, no lock"], (old, old))
+    fd = os.open(folders["held"] / extraction.LOCK_FILE, os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        removed = extraction.remove_stale(tmp_path)
+    finally:
+        os.close(fd)
+    assert sorted(removed) == sorted([folders["released"], folders["old, no lock"]])
+    assert [k for k, f in folders.items() if f.exists()] == ["held", "young, no lock yet", "not ours"]
 
 
 @pytest.mark.parametrize("missing", [True, False])
@@ -95,3 +108,77 @@ def test_remove_stale_on_a_missing_or_empty_root(tmp_path, missing):
     if not missing:
         parent.mkdir()
     assert extraction.remove_stale(parent) == []
+
+
+def test_a_shared_root_is_used_only_when_it_is_this_users_and_closed(tmp_path):
+    """Another user's (or an open, or a symlinked) hydroservo-fmus-<uid> on a shared /tmp is not used: a
+    folder there could be swapped for one whose libraries a host then loads."""
+    mine = tmp_path / "mine"
+    assert extraction._private_root(mine) and (os.stat(mine).st_mode & 0o777) == 0o700
+    open_dir = tmp_path / "open"
+    open_dir.mkdir()
+    os.chmod(open_dir, 0o777)
+    assert not extraction._private_root(open_dir)
+    link = tmp_path / "link"
+    link.symlink_to(mine)
+    assert not extraction._private_root(link)
+
+
+def test_the_bench_removes_what_ecos_leaves_in_the_temporary_directory(tmp_path, monkeypatch):
+    """Ecos (ecospy) unpacks every .ssp into <tmp>/ecos_ssp_<uuid> and keeps it; the bench's Ecos run removes
+    the folders it added and nothing else (a stand-in for ecospy that behaves so)."""
+    import sys
+    import tempfile
+    import types
+
+    from scenarios.tools import bench
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    (tmp_path / "ecos_ssp_someone_elses").mkdir()
+
+    class FakeEcos:
+        def __init__(self, step_size, ssp_path):
+            (tmp_path / f"ecos_ssp_{len(list(tmp_path.iterdir()))}" / "resources").mkdir(parents=True)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def init(self):
+            pass
+
+        def step_until(self, t):
+            pass
+
+        def terminate(self):
+            pass
+
+    monkeypatch.setitem(sys.modules, "ecospy", types.SimpleNamespace(EcosSimulation=FakeEcos))
+    assert bench._ecos_time(tmp_path / "x.ssp", 1e-4, 0.01) >= 0.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ecos_ssp_someone_elses"]
+
+
+def test_a_forked_child_outlives_its_parent_main_and_cleans_up(fmu_dir, tmp_path):
+    """A multiprocessing child (fork) that runs a scenario after its parent's main has returned: the parent's
+    exit removes its folder only after joining the child, the child unpacks into a folder of its own, and
+    nothing is left once both are gone."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    code = f"""
+import multiprocessing as mp, time
+from scenarios.run import run
+def child():
+    time.sleep(0.5)
+    assert not run('velocity_step', fmu_dir={str(fmu_dir)!r}, stop_time=0.01).error
+    assert not run('force_step', fmu_dir={str(fmu_dir)!r}, stop_time=0.001).error
+if __name__ == '__main__':
+    assert not run('velocity_step', fmu_dir={str(fmu_dir)!r}, stop_time=0.01).error
+    mp.get_context('fork').Process(target=child).start()
+"""
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=_env(tmp), capture_output=True, text=True,
+                       timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert "Error" not in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert _unpacked(tmp) == []

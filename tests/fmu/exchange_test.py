@@ -135,7 +135,12 @@ def test_the_direct_step_reads_what_pythonfmus_step_reads(edition, name):
     fast, vr = _start(edition, name, "direct_on", True, True)
     plain, _ = _start(edition, name, "direct_off", True, False)
     try:
-        got, want = _play(fast, vr, name, script), _play(plain, vr, name, script)
+        got = _play(fast, vr, name, script)
+        os.environ["HYDROSERVO_DIRECT_STEP"] = "0"       # the guard reads it again at the link after a reset
+        try:
+            want = _play(plain, vr, name, script)
+        finally:
+            os.environ.pop("HYDROSERVO_DIRECT_STEP", None)
     finally:
         fast.freeInstance()
         plain.freeInstance()
@@ -226,3 +231,36 @@ def test_the_adapter_side_of_the_direct_step():
     s.do_step = broken
     assert base._direct_step(s, 2e-4, 1e-4) == 3 + base.DIRECT_FLUSH
     assert "RuntimeError: no physics today" in s.log_queue[-1].msg and "[doStep]" in s.log_queue[-1].msg
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_the_direct_step_is_the_path_a_step_takes(edition, direct):
+    """The comparison above would pass with the direct step never taken: here the FMU's own ``_direct_step``
+    (in the package inside the FMU) is wrapped with a counter, the guard links it again at a reset, and ten
+    steps call it ten times -- or never with HYDROSERVO_DIRECT_STEP=0."""
+    import sys
+
+    s, vr = _start(edition, "Servovalve", f"counted_{direct}", True, direct)
+    try:
+        modules = [m for n, m in sys.modules.items() if n.endswith(".adapters.base") and n.startswith("hydroservo_")
+                   and hasattr(m, "_direct_step")]
+        assert modules, "the FMU's package is not imported in this process"
+        calls_seen = []
+        originals = {m: m._direct_step for m in modules}
+        for m, f in originals.items():      # the adapter keeps the function it hands over alive
+            m._direct_step = lambda slave, t, h, f=f: calls_seen.append(t) or f(slave, t, h)
+        if not direct:
+            os.environ["HYDROSERVO_DIRECT_STEP"] = "0"
+        try:
+            s.reset()
+            enter_initialization(s)
+            s.exitInitializationMode()
+        finally:
+            os.environ.pop("HYDROSERVO_DIRECT_STEP", None)
+            for m, f in originals.items():
+                m._direct_step = f
+        for k in range(10):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+        assert len(calls_seen) == (10 if direct else 0)
+    finally:
+        s.freeInstance()
