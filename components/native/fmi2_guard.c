@@ -148,6 +148,13 @@ static void link_block(Guard *g) {
     if (s <= fmi2Warning && !g->b.error_logged) link_took(&g->b);
 }
 
+/* pythonfmu delivers an instance's log queue after any call: a zero-length get, after a direct step */
+static int flush_log(GuardBase *b) {
+    const fmi2ValueReference none[1] = {0};
+    fmi2Real unused[1];
+    return (int)p_fmi2GetReal(((Guard *)b)->inner, none, 0, unused);
+}
+
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
     double v[N_VARS];
@@ -557,24 +564,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     }
     if (!inputs_finite(&G->b, G->iname, t)) { G->b.busy = 1; return (fmi2Status)finish(&G->b, HS_ERROR, "fmi2DoStep"); }
     G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
-    if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
-        G->b.busy = 1;
-        int code = direct_step(&G->b, t, h);
-        int flushed = HS_OK;
-        if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi2DoStep: the call of the step into Python failed");
-        else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu delivers the step's log messages after any call */
-            const fmi2ValueReference none[1] = {0};
-            fmi2Real unused[1];
-            flushed = (int)p_fmi2GetReal(G->inner, none, 0, unused);
-        }
-        int s = code < 0 ? HS_ERROR : (code & 7);
-        if (flushed == HS_FATAL) s = HS_FATAL;        /* pythonfmu released the instance in the flush */
-        else if (flushed > HS_WARNING && s < HS_ERROR) s = HS_ERROR;
-        if (s == HS_OK) G->b.last_time = t + h;
-        else if (s == HS_DISCARD) G->b.last_time = t;
-        G->b.direct_used = 1;
-        return (fmi2Status)finish(&G->b, s, "fmi2DoStep");
-    }
+    if (G->b.direct_fn)                     /* the direct step (guard_common.h) */
+        return (fmi2Status)finish(&G->b, direct_run(&G->b, t, h, flush_log, "fmi2DoStep"), "fmi2DoStep");
     G->b.direct_used = 0;                   /* pythonfmu's own lastSuccessfulTime is current again */
     return FINISH("fmi2DoStep", p_fmi2DoStep(G->inner, t, h, noSetPrior));
 }

@@ -138,6 +138,13 @@ static void link_block(Guard *g) {
     if (s <= fmi3Warning && !g->b.error_logged) link_took(&g->b);
 }
 
+/* pythonfmu3 delivers an instance's log queue after any call: a zero-length get, after a direct step */
+static int flush_log(GuardBase *b) {
+    const fmi3ValueReference none[1] = {0};
+    fmi3Float64 unused[1];
+    return (int)p_fmi3GetFloat64(((Guard *)b)->inner, none, 0, unused, 0);
+}
+
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
     double v[N_VARS];
@@ -609,22 +616,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     }
     G->b.value[N_VARS + XW_FRESH] = 0.0;    /* the adapter sets it again with the step's outputs */
     if (G->b.direct_fn) {                   /* the direct step (guard_common.h) */
-        G->b.busy = 1;
-        int code = direct_step(&G->b, currentCommunicationPoint, communicationStepSize);
-        int flushed = HS_OK;
-        if (code < 0) G->b.say(&G->b, HS_ERROR, "fmi3DoStep: the call of the step into Python failed");
-        else if (code & HS_DIRECT_FLUSH) {  /* pythonfmu3 delivers the step's log messages after any call */
-            const fmi3ValueReference none[1] = {0};
-            fmi3Float64 unused[1];
-            flushed = (int)p_fmi3GetFloat64(G->inner, none, 0, unused, 0);
-        }
-        int s = code < 0 ? HS_ERROR : (code & 7);
-        if (flushed == HS_FATAL) s = HS_FATAL;        /* pythonfmu released the instance in the flush */
-        else if (flushed > HS_WARNING && s < HS_ERROR) s = HS_ERROR;
+        int s = direct_run(&G->b, currentCommunicationPoint, communicationStepSize, flush_log, "fmi3DoStep");
         /* as pythonfmu3: the end of the step if it succeeded, else its start; no events, no early return */
         *lastSuccessfulTime = s == HS_OK ? currentCommunicationPoint + communicationStepSize : currentCommunicationPoint;
         *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;
-        G->b.direct_used = 1;
         return (fmi3Status)finish(&G->b, s, "fmi3DoStep");
     }
     return FINISH("fmi3DoStep", p_fmi3DoStep(G->inner, currentCommunicationPoint, communicationStepSize,

@@ -611,6 +611,24 @@ static int direct_step(GuardBase *b, double t, double h) {
     return code;
 }
 
+/* a direct step of a linked instance (``b->direct_fn`` set, the caller's checks done): the step's status for
+   ``finish`` (``fn`` names the call).  ``flush`` has pythonfmu(3) deliver the log messages the step left (a
+   zero-length get) and returns its status: a Fatal there means pythonfmu(3) released the instance. */
+static int direct_run(GuardBase *b, double t, double h, int (*flush)(GuardBase *), const char *fn) {
+    b->busy = 1;
+    int code = direct_step(b, t, h);
+    int flushed = HS_OK;
+    if (code < 0) sayf(b, HS_ERROR, "%s: the call of the step into Python failed", fn, NULL);
+    else if (code & HS_DIRECT_FLUSH) flushed = flush(b);
+    int s = code < 0 ? HS_ERROR : (code & 7);
+    if (flushed == HS_FATAL) s = HS_FATAL;
+    else if (flushed > HS_WARNING && s < HS_ERROR) s = HS_ERROR;
+    if (s == HS_OK) b->last_time = t + h;
+    else if (s == HS_DISCARD) b->last_time = t;
+    b->direct_used = 1;
+    return s;
+}
+
 /* after the link call: the adapter wrote the block's length into XW_ACK, and the direct step's objects */
 static void link_took(GuardBase *b) {
     b->linked = b->value[N_VARS + XW_ACK] == (double)N_VARS;

@@ -36,26 +36,19 @@ def _cli(tmp: Path, *args: str, timeout: float = 240) -> subprocess.CompletedPro
                           capture_output=True, text=True, timeout=timeout)
 
 
-def test_a_scenario_run_leaves_no_unpacked_fmu(fmu_dir, tmp_path):
+@pytest.mark.parametrize("args, made", [
+    (["run", "velocity_step"], "velocity_step.csv"),
+    (["sweep", "velocity_step", "--grid", "servovalve.flow_gain=0.9e-7:1.1e-7:4", "--workers", "2"], "index.csv"),
+], ids=["run", "sweep_on_two_local_workers"])
+def test_a_cli_run_leaves_no_unpacked_fmu(fmu_dir, tmp_path, args, made):
+    """A scenario run, and a sweep whose Dask workers are multiprocessing children (no atexit)."""
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    r = _cli(tmp, "run", "velocity_step", "--set", "stop_time=0.01", "--fmus", str(fmu_dir),
-             "--out", str(tmp_path / "out"), "--quiet")
+    r = _cli(tmp, *args, "--set", "stop_time=0.01", "--fmus", str(fmu_dir), "--out", str(tmp_path / "out"),
+             "--quiet")
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "out" / "velocity_step.csv").exists()
+    assert (tmp_path / "out" / made).exists()
     assert (tmp / f"hydroservo-fmus-{os.getuid()}").is_dir(), "the run did not unpack into its TMPDIR"
-    assert _unpacked(tmp) == []
-
-
-def test_a_sweep_on_local_workers_leaves_no_unpacked_fmu(fmu_dir, tmp_path):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
-    r = _cli(tmp, "sweep", "velocity_step", "--grid", "servovalve.flow_gain=0.9e-7:1.1e-7:4",
-             "--set", "stop_time=0.01", "--workers", "2", "--fmus", str(fmu_dir),
-             "--out", str(tmp_path / "out"), "--quiet")
-    assert r.returncode == 0, r.stderr
-    assert (tmp_path / "out" / "index.csv").exists()
-    assert (tmp / f"hydroservo-fmus-{os.getuid()}").is_dir(), "the workers did not unpack into their TMPDIR"
     assert _unpacked(tmp) == []
 
 
