@@ -391,7 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
-        # python -m scenarios loads with SIGINT blocked (scenarios/__main__.py): a Ctrl-C meanwhile lands here
+        # python -m scenarios loads with SIGINT blocked (scenarios/__init__.py): a Ctrl-C meanwhile lands here
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         args = parser.parse_args(argv)
         return args.func(args)
