@@ -36,6 +36,7 @@ receivers read as "no interface information" -- valid, but it needs much smaller
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -515,6 +516,11 @@ def jacobian_inputs(name: str) -> frozenset[str]:
 def inputs_in(name: str, categories) -> frozenset[str]:
     """The port-member inputs of FMU ``name`` whose role is of one of ``categories`` (``value``, ``point``,
     ``slope``, ``rate``, ``time``, ``edge``)."""
+    return _inputs_in(name, frozenset(categories))
+
+
+@functools.lru_cache(maxsize=256)
+def _inputs_in(name: str, categories: frozenset) -> frozenset[str]:     # the master asks at every run
     spec = fmu(name)
     inputs = {v.name for v in spec.inputs}
     return frozenset(var for port in spec.ports for role, var in port.members

@@ -10,10 +10,10 @@ whose lock nobody holds: the kernel drops a lock with its last holder, whatever 
 holder lives in, so a live process's folder is never taken for a dead one. Deleting the folder of a loaded
 FMU is safe on POSIX (the shared library stays mapped); nothing is instantiated after the exit handlers run.
 
-The parent ``hydroservo-fmus-<uid>`` must be this user's own directory, not a symlink and closed to others
-(mode 0700): on a shared ``/tmp`` another user could otherwise create it first and swap a folder whose
-libraries a host later loads. If it is not, the process uses a private temporary directory of its own and
-removes no one else's folders.
+The parent ``hydroservo-fmus-<uid>`` must be this user's own directory and not a symlink (its mode is set to
+0700 if it is not already): on a shared ``/tmp`` another user could otherwise create it first and swap a
+folder whose libraries a host later loads. If it is someone else's, the process uses a private temporary
+directory of its own and removes no one else's folders.
 """
 from __future__ import annotations
 
@@ -60,9 +60,12 @@ def _private_root(parent: Path) -> bool:
         return False
     try:
         st = os.lstat(parent)
+        uid = os.getuid() if hasattr(os, "getuid") else st.st_uid
+        if stat.S_ISDIR(st.st_mode) and st.st_uid == uid and st.st_mode & 0o077:
+            os.chmod(parent, 0o700)             # ours, but opened by a umask (or an older version): close it
+            st = os.lstat(parent)
     except OSError:
         return False
-    uid = os.getuid() if hasattr(os, "getuid") else st.st_uid
     return stat.S_ISDIR(st.st_mode) and st.st_uid == uid and (st.st_mode & 0o077) == 0
 
 

@@ -44,6 +44,8 @@ class FMUFile:
                                 "the master runs FMI 2.0 and 3.0 co-simulation FMUs")
         self.dir = extract_fmu(path)
         self.vars = {v.name: v for v in self.md.modelVariables}
+        #: the names of the outputs, in the model description's order (the master's plan reads them every run)
+        self.output_names = [v.name for v in self.md.modelVariables if v.causality == "output"]
         self.mtime = path.stat().st_mtime
 
     @classmethod

@@ -232,9 +232,8 @@ class Master:
         # value slots: every output of every instance, plus signal-driven inputs
         self.slot: dict[str, int] = {}
         for inst in self.instances.values():
-            for v in inst.file.md.modelVariables:
-                if v.causality == "output":
-                    self.slot[f"{inst.name}.{v.name}"] = len(self.slot)
+            for name in inst.file.output_names:
+                self.slot[f"{inst.name}.{name}"] = len(self.slot)
         drivers: dict[str, object] = {}
         fmu_of = {comp.name: comp.fmu for comp in self.system.components}
         # the port members a coupling leaves out (zoh: every slope, rate, time and orifice edge)
@@ -275,8 +274,7 @@ class Master:
         needed |= {c.src for c in self.system.connections if c.dst in drivers or c.dst in needed}
         for inst in self.instances.values():
             inst.inputs = [(k.split(".", 1)[1], d) for k, d in drivers.items() if k.startswith(inst.name + ".")]
-            inst.outputs = [v.name for v in inst.file.md.modelVariables
-                            if v.causality == "output" and f"{inst.name}.{v.name}" in needed]
+            inst.outputs = [n for n in inst.file.output_names if f"{inst.name}.{n}" in needed]
             inst.in_vr = (fmi2ValueReference * len(inst.inputs))(*[inst.file.vars[n].valueReference
                                                                    for n, _ in inst.inputs])
             inst.in_val = (fmi2Real * len(inst.inputs))()

@@ -104,14 +104,14 @@ def test_remove_stale_on_a_missing_or_empty_root(tmp_path, missing):
 
 
 def test_a_shared_root_is_used_only_when_it_is_this_users_and_closed(tmp_path):
-    """Another user's (or an open, or a symlinked) hydroservo-fmus-<uid> on a shared /tmp is not used: a
-    folder there could be swapped for one whose libraries a host then loads."""
+    """A symlinked (or another user's) hydroservo-fmus-<uid> on a shared /tmp is not used: a folder there
+    could be swapped for one whose libraries a host then loads; one of ours with a looser mode is closed."""
     mine = tmp_path / "mine"
     assert extraction._private_root(mine) and (os.stat(mine).st_mode & 0o777) == 0o700
-    open_dir = tmp_path / "open"
-    open_dir.mkdir()
-    os.chmod(open_dir, 0o777)
-    assert not extraction._private_root(open_dir)
+    opened = tmp_path / "opened"                # ours but opened by a umask: closed again
+    opened.mkdir()
+    os.chmod(opened, 0o755)
+    assert extraction._private_root(opened) and (os.stat(opened).st_mode & 0o777) == 0o700
     link = tmp_path / "link"
     link.symlink_to(mine)
     assert not extraction._private_root(link)
