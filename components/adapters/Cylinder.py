@@ -5,7 +5,7 @@ import numpy as np
 
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .kernels import CylinderKernel, library
+from .kernels import CylinderKernel, kernel_of
 from .ports import chamber_port, port_fields
 from ..cylinder import SPECS, DoubleActingCylinder
 from ..interfaces import TranslationalLoadPort, evaluation_offset
@@ -45,20 +45,13 @@ class Cylinder(Fmi2Slave):
         return qa, qb, load
 
     def numpy_in_step(self, t, h):      # the compiled step needs no numpy error state; the Python form does
-        return not self._kernel_of_physics()
-
-    def _kernel_of_physics(self):
-        kernel = self.__dict__.get("_kernel")
-        if kernel is None or (kernel and kernel.physics is not self.physics):   # physics built anew (a restore)
-            lib = library()
-            kernel = self._kernel = CylinderKernel(lib, self.physics) if lib is not None else False
-        return kernel
+        return not kernel_of(self, CylinderKernel)
 
     def advance(self, t, h):
         if self.m_load < 0.0:
             self.fail(f"{self.instance_name}: input m_load = {self.m_load} kg must be >= 0 kg")
         tau_q, tau_f = evaluation_offset(self.t_Q, t, h), evaluation_offset(self.t_F, t, h)
-        kernel = self._kernel_of_physics()
+        kernel = kernel_of(self, CylinderKernel)
         if kernel:      # the compiled form of the lines below (components/native/kernels.c)
             done = kernel.step(h, tau_q, self.x, port_fields(self, "A"), port_fields(self, "B"),
                                (*_LOAD_FIELDS(self), tau_f))

@@ -3,7 +3,7 @@ import operator
 
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .kernels import GearMotorKernel, library
+from .kernels import GearMotorKernel, kernel_of
 from .ports import chamber_port, port_fields
 from ..gear_motor import SPECS, GearMotor as Physics
 from ..interfaces import RotationalLoadPort, evaluation_offset
@@ -46,10 +46,7 @@ class GearMotor(Fmi2Slave):
         if self.J_load < 0.0:
             self.fail(f"{self.instance_name}: input J_load = {self.J_load} kg.m2 must be >= 0 kg.m2")
         tau_q = evaluation_offset(self.t_Q, t, h)
-        kernel = self.__dict__.get("_kernel")
-        if kernel is None or (kernel and kernel.physics is not self.physics):  # physics built anew (a restore)
-            lib = library()
-            kernel = self._kernel = GearMotorKernel(lib, self.physics) if lib is not None else False
+        kernel = kernel_of(self, GearMotorKernel)
         if kernel:      # the compiled form of the steps below (components/native/kernels.c), the same floats
             done = kernel.step(h, tau_q, self.x, port_fields(self, "A"), port_fields(self, "B"), _LOAD_FIELDS(self))
             if done is not None:

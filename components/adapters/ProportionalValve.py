@@ -1,7 +1,7 @@
 """FMU adapter: proportional pressure control valve (Cho 2001) -- physics in components.pressure_valve."""
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .kernels import PressureValveKernel, library
+from .kernels import PressureValveKernel, kernel_of
 from .ports import publish_orifice
 from ..pressure_valve import SPECS, ProportionalPressureValve
 
@@ -39,10 +39,7 @@ class ProportionalValve(Fmi2Slave):
         return not self.physics.has_discretisation(h)
 
     def advance(self, t, h):
-        kernel = self.__dict__.get("_kernel")
-        if kernel is None or (kernel and kernel.physics is not self.physics):   # physics built anew (a restore)
-            lib = library()
-            kernel = self._kernel = PressureValveKernel(lib, self.physics) if lib is not None else False
+        kernel = kernel_of(self, PressureValveKernel)
         if kernel:      # the compiled form of the two lines below (components/native/kernels.c), the same floats
             self.__dict__.update(kernel.step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt,
                                              self.dvi_dt))

@@ -1,7 +1,7 @@
 """FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .kernels import ServovalveKernel, library
+from .kernels import ServovalveKernel, kernel_of
 from .ports import publish_orifice
 from ..servovalve import SPECS, Servovalve as Physics
 
@@ -31,10 +31,7 @@ class Servovalve(Fmi2Slave):
         publish_orifice(self, qb, "B", shared=False)
 
     def advance(self, t, h):
-        kernel = self.__dict__.get("_kernel")
-        if kernel is None or (kernel and kernel.physics is not self.physics):   # physics built anew (a restore)
-            lib = library()
-            kernel = self._kernel = ServovalveKernel(lib, self.physics) if lib is not None else False
+        kernel = kernel_of(self, ServovalveKernel)
         if kernel:      # the compiled form of the two lines below (components/native/kernels.c), the same floats
             self.__dict__.update(kernel.step(self.spool, self.u, self.du_dt, h, self.p_A, self.p_B))
             self.t_Q = t + h

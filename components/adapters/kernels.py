@@ -50,6 +50,16 @@ def library(path: str | None = None) -> ctypes.CDLL | None:
     return _LIBS[path]
 
 
+def kernel_of(slave, kernel_class):
+    """The kernel of ``slave``'s physics object: made once and kept on the adapter (``_kernel``), made again
+    when the physics was built anew (an initialisation or a restored state); False without the library."""
+    kernel = slave.__dict__.get("_kernel")
+    if kernel is None or (kernel and kernel.physics is not slave.physics):
+        lib = library()
+        kernel = slave._kernel = kernel_class(lib, slave.physics) if lib is not None else False
+    return kernel
+
+
 class GearMotorKernel:
     """``hs_gear_motor_step`` for one :class:`components.gear_motor.GearMotor`: its constants packed once, the
     step's inputs packed into one buffer per call."""

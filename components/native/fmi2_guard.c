@@ -135,18 +135,11 @@ static void say_base(GuardBase *b, int status, const char *msg) {
     G->b.error_logged = 0;
 #define FINISH(fn, call) ((fmi2Status)FORWARDED(&G->b, fn, call))
 
-/* the exchange block (guard_common.h): hand its address to the adapter (after each instantiation and
-   reset: pythonfmu's reset makes a new Python object) */
-static void link_block(Guard *g) {
-    double v[2];
-    if (!link_values(&g->b, v)) return;
-    const fmi2ValueReference vr[2] = {HS_LINK_VR, HS_LINK_VR + 1};
-    int was = g->b.busy;
-    g->b.busy = 1;
-    fmi2Status s = p_fmi2SetReal(g->inner, vr, 2, v);
-    g->b.busy = was;
-    if (s <= fmi2Warning && !g->b.error_logged) link_took(&g->b);
+/* the exchange block (guard_common.h, link_with): hand its address to the adapter */
+static int set_link(GuardBase *b, const unsigned int vr[2], const double v[2]) {
+    return (int)p_fmi2SetReal(((Guard *)b)->inner, vr, 2, v);
 }
+static void link_block(Guard *g) { link_with(&g->b, set_link); }
 
 /* pythonfmu delivers an instance's log queue after any call: a zero-length get, after a direct step */
 static int flush_log(GuardBase *b) {

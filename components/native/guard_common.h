@@ -554,7 +554,7 @@ static int link_values(GuardBase *b, double v[2]) {
 }
 /* ---- the direct step: a step called in Python without pythonfmu(3)'s doStep ------------------------- */
 /* pythonfmu(3)'s doStep looks the method up by name, builds its arguments from a format, checks the result's
-   attributes and scans the log queue, about 1 us per step (docs/performance.md).  When the adapter handed
+   attributes and scans the log queue, 0.3-0.8 us of a step (docs/performance.md).  When the adapter handed
    over its step function and instance with the link (XW_STEP_FN, XW_SELF), a step in step mode calls
    ``_direct_step(instance, t, h)`` (components/adapters/base.py) through the Python C API, resolved at run
    time from the libpython already loaded; it returns the step's status, plus HS_DIRECT_FLUSH when the step
@@ -637,6 +637,20 @@ static void link_took(GuardBase *b) {
         b->direct_fn = (void *)(uintptr_t)fn;
         b->direct_self = (void *)(uintptr_t)self;
     }
+}
+
+/* the link call (after each instantiation and reset: pythonfmu(3)'s reset makes a new Python object): the
+   block's address and length set into the adapter at HS_LINK_VR by ``set`` (the edition's set of floats,
+   its status), then its acknowledgement read */
+static void link_with(GuardBase *b, int (*set)(GuardBase *, const unsigned int vr[2], const double v[2])) {
+    double v[2];
+    if (!link_values(b, v)) return;
+    const unsigned int vr[2] = {HS_LINK_VR, HS_LINK_VR + 1};
+    int was = b->busy;
+    b->busy = 1;
+    int s = set(b, vr, v);
+    b->busy = was;
+    if (s <= HS_WARNING && !b->error_logged) link_took(b);
 }
 
 /* a get answered from the block: step mode, linked, only inputs (known) and outputs (written by the last

@@ -86,7 +86,9 @@ def _stepped(name, lib, monkeypatch, use_kernel: bool, seed: int) -> list[bytes]
     from tests.fmu.fmu_inputs import INPUTS
 
     module = importlib.import_module(f"components.adapters.{name}")
-    monkeypatch.setattr(module, "library", (lambda: lib) if use_kernel else (lambda: None))
+    from components.adapters import kernels
+
+    monkeypatch.setattr(kernels, "library", (lambda: lib) if use_kernel else (lambda: None))
     cls = getattr(module, name)
     slave = cls(instance_name="k", resources=None)
     rng = random.Random(seed)
@@ -109,6 +111,7 @@ def _stepped(name, lib, monkeypatch, use_kernel: bool, seed: int) -> list[bytes]
         slave.do_step(t, h)
         t += h
         out.append(_bits([getattr(slave, n) for n in names]))
+    assert bool(slave.__dict__.get("_kernel")) == use_kernel, "the step did not take the path under test"
     return out
 
 
