@@ -224,6 +224,14 @@ def _run_batches(client, name, todo, blobs, writer, result, bar, stop=None, reco
         raise
 
 
+def _count(written, records, result) -> None:
+    for rec in written:
+        records[rec["id"]] = rec
+        result.records.append(rec)
+        result.failed += rec["status"] != "ok"
+        result.new_runs += 1
+
+
 def _collect(name, futures, writer, result, bar, stop, records) -> None:
     """Write every batch's runs as it comes back (and the index at most every :data:`INDEX_EVERY_S`)."""
     last_index = time.perf_counter()
@@ -238,12 +246,12 @@ def _collect(name, futures, writer, result, bar, stop, records) -> None:
             payload = dict(results=[dict(record=dict(id=run_id(name, p), scenario=name, settings=p, metrics={},
                                                      status="failed", error=why), csv=None, meta=None)
                                     for p in batch], worker=None)
-        for res in payload["results"]:
-            rec = writer.write(res)
-            records[rec["id"]] = rec
-            result.records.append(rec)
-            result.failed += rec["status"] != "ok"
-            result.new_runs += 1
+        try:
+            written = writer.write_batch(payload["results"])
+        except files.WriteError as exc:
+            _count(exc.written, records, result)         # the runs before the failed file are kept
+            raise
+        _count(written, records, result)
         if payload["worker"]:
             result.note_worker(payload["worker"])
         if bar:

@@ -215,32 +215,64 @@ class RecordWriter:
         self.fd = os.open(self.jsonl_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
 
     def write(self, res: dict) -> dict:
-        rec = res["record"]
-        if self.study:
-            rec["study"] = self.study
-        rid = rec["id"]
-        # one-line JSON: json's C encoder (an indented file takes its Python encoder, 4 times slower, and
-        # the client's time is taken from the workers on a small machine); the record's text goes to both
-        # its file and the index
-        text = json.dumps(rec, default=float)
-        stem = os.path.join(self._runs, rid)
-        if rec["status"] == "ok":
-            # one fsync per run, the record's (3 cost 2.8 ms of the client's time per run here); the signals are
-            # checked for on resume, so an OS crash that loses them reruns the run
-            files.write_bytes(stem + ".csv", res["csv"].encode(), sync=False)
-            files.write_bytes(stem + ".meta.json", json.dumps(res["meta"], default=float).encode(), sync=False)
-            files.write_bytes(stem + ".json", text.encode())      # last: a run counts as done from here
-            if rid in self.failed:
-                try:
-                    os.unlink(stem + ".failed.json")            # an earlier failure of the same run
-                except FileNotFoundError:
-                    pass
-                self.failed.discard(rid)
-        else:
-            files.write_bytes(stem + ".failed.json", text.encode())
-            self.failed.add(rid)
-        files.append_line(self.fd, text, self.jsonl_path)
-        return rec
+        """One run's files (:meth:`write_batch` of one)."""
+        return self.write_batch([res])[0]
+
+    def write_batch(self, results: list[dict]) -> list[dict]:
+        """A batch's runs, in order: each run's signals, then the records of all of them made durable together
+        (:func:`scenarios.files.write_group`: one journal commit for the batch instead of one per run, a fifth
+        of the client's CPU per run), then the index lines.  A write that fails (a full disk) keeps every run
+        before it whole and counted as done, and raises :class:`scenarios.files.WriteError` naming the file."""
+        records, group, error = [], [], None
+        try:
+            for res in results:
+                rec = res["record"]
+                if self.study:
+                    rec["study"] = self.study
+                # one-line JSON: json's C encoder (an indented file takes its Python encoder, 4 times slower,
+                # and the client's time is taken from the workers on a small machine); the record's text goes
+                # to both its file and the index
+                text = json.dumps(rec, default=float)
+                stem = os.path.join(self._runs, rec["id"])
+                if rec["status"] == "ok":
+                    # only the records are synced; the signals are checked for on resume, so an OS crash that
+                    # loses them reruns the run
+                    files.write_bytes(stem + ".csv", res["csv"].encode(), sync=False)
+                    files.write_bytes(stem + ".meta.json", json.dumps(res["meta"], default=float).encode(),
+                                      sync=False)
+                    group.append((stem + ".json", text.encode()))      # a run counts as done from here
+                else:
+                    group.append((stem + ".failed.json", text.encode()))
+                records.append((rec, text))
+        except files.WriteError as exc:
+            error = exc
+            del records[len(group):]                 # the run whose signals failed is not done
+        try:
+            files.write_group(group)
+        except files.WriteError as exc:
+            error = error or exc
+            del records[exc.placed:]
+        for rec, text in records:
+            rid = rec["id"]
+            if rec["status"] == "ok":
+                if rid in self.failed:
+                    try:
+                        os.unlink(os.path.join(self._runs, rid) + ".failed.json")   # an earlier failure
+                    except FileNotFoundError:
+                        pass
+                    self.failed.discard(rid)
+            else:
+                self.failed.add(rid)
+        done = [rec for rec, _ in records]
+        try:
+            for rec, text in records:
+                files.append_line(self.fd, text, self.jsonl_path)
+        except files.WriteError as exc:
+            error = error or exc
+        if error is not None:
+            error.written = done                     # what the caller counts as finished
+            raise error
+        return done
 
     def close(self) -> None:
         if self.fd is not None:
