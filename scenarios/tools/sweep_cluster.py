@@ -139,18 +139,23 @@ POLL_S = 0.05
 
 
 def completed(futures, stop):
-    """The futures as they finish (``as_completed`` copies the keys, and each one is dropped here once handed
-    over, so no list keeps the workers' results alive); KeyboardInterrupt as soon as Ctrl-C was pressed."""
-    from dask.distributed import as_completed
+    """The futures as they finish, each handed over the moment it does (a done-callback puts it in a queue the
+    client waits on; polling with a sleep of :data:`POLL_S` made the last batch of a study wait 25 ms on
+    average); KeyboardInterrupt within :data:`POLL_S` of a Ctrl-C.  Only the queue holds a finished future
+    until it is handed over, so no list keeps the workers' results alive."""
+    import queue
 
-    pending = as_completed(futures)
-    done = []
-    while done or not pending.is_empty():
+    finished: queue.SimpleQueue = queue.SimpleQueue()
+    left = 0
+    for fut in futures:
+        fut.add_done_callback(finished.put)
+        left += 1
+    while left:
         if stop is not None and stop.pressed:
             raise KeyboardInterrupt
-        if not done:
-            done = pending.next_batch(block=False)
-            if not done:
-                time.sleep(POLL_S)
+        try:
+            fut = finished.get(timeout=POLL_S)
+        except queue.Empty:
             continue
-        yield done.pop(0)
+        left -= 1
+        yield fut
