@@ -34,9 +34,13 @@ class FMUFile:
     is removed when the process ends: :mod:`scenarios.extraction`)."""
 
     _cache: dict[Path, "FMUFile"] = {}
+    #: the path as the caller spelled it -> its file: one stat per lookup instead of a resolve (a stat per
+    #: component of the path) and a stat, for every FMU of every run
+    _by_name: dict[str, "FMUFile"] = {}
 
     def __init__(self, path: Path):
         self.path = path
+        self.identity = _identity(os.stat(path))
         self.md = read_model_description(str(path), validate=False)
         self.fmi_version = int(str(self.md.fmiVersion).split(".")[0])
         if self.fmi_version not in (2, 3) or self.md.coSimulation is None:
@@ -50,16 +54,34 @@ class FMUFile:
 
     @classmethod
     def get(cls, path: Path) -> "FMUFile":
-        path = path.resolve()
-        hit = cls._cache.get(path)
-        if hit is None or hit.mtime != path.stat().st_mtime:
-            hit = cls._cache[path] = cls(path)
+        """The file at ``path``, read and extracted once per process, and again when the file at that path is
+        another one (device, inode, modification time or size changed: a rebuilt or replaced FMU)."""
+        name = os.fspath(path)
+        identity = _identity(os.stat(name))
+        hit = cls._by_name.get(name)
+        if hit is not None and hit.identity == identity:
+            return hit
+        resolved = Path(name).resolve()
+        hit = cls._cache.get(resolved)
+        if hit is None or hit.identity != identity:
+            hit = cls._cache[resolved] = cls(resolved)
+        cls._by_name[name] = hit
         return hit
+
+    @classmethod
+    def forget(cls) -> None:
+        """Drop every file (a forked child unpacks into a folder of its own)."""
+        cls._cache.clear()
+        cls._by_name.clear()
+
+
+def _identity(st: os.stat_result) -> tuple:
+    return (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
 
 
 # a forked child unpacks into a folder of its own (scenarios.extraction): its parent's may go before it does
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=FMUFile._cache.clear)
+    os.register_at_fork(after_in_child=FMUFile.forget)
 
 
 def _holding_the_gil(function):

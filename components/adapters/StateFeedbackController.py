@@ -14,9 +14,15 @@ class StateFeedbackController(Fmi2Slave):
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
 
+    #: the defaults, made once (a ParameterSet of 30 checked values was 2 % of a short run, asked for at every
+    #: instantiation and reset and by the scenario's derived columns)
+    _DEFAULT_VALUES: dict | None = None
+
     @classmethod
     def default_values(cls):
-        return dict(default_parameters())
+        if cls._DEFAULT_VALUES is None:
+            cls._DEFAULT_VALUES = dict(default_parameters())
+        return dict(cls._DEFAULT_VALUES)
 
     def build(self, params):
         self.physics = StateFeedback(params)
