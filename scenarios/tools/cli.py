@@ -270,6 +270,10 @@ def cmd_bench(args) -> int:
     for n in names or []:
         if n not in BENCHMARKS:
             raise ScenarioError(f"no benchmark {n!r}; valid: {', '.join(BENCHMARKS)}")
+    if args.against:
+        from .bench_against import against
+        against(args.against, args.sweep or 200, args.pairs, Path(args.fmus))
+        return 0
     if args.sweep:
         from .bench import bench_sweep
         bench_sweep(args.sweep, Path(args.fmus))
@@ -381,6 +385,10 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
     pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
     pb.add_argument("--sweep", type=int, metavar="RUNS", help="instead: sweep throughput on 1 and 2 workers")
+    pb.add_argument("--against", metavar="REV",
+                    help="with --sweep (default 200 runs): this checkout against git revision REV, in turn, "
+                         "each with its own FMU build; the ratio pair by pair and its median")
+    pb.add_argument("--pairs", type=int, default=8, help="pairs of runs for --against (default 8)")
     pb.add_argument("--rhs", action="store_true",
                     help="instead: right-hand-side calls/s of the one-ODE model against the hand-coupled references")
     pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")
