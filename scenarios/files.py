@@ -159,6 +159,9 @@ def write_group(items: list[tuple[str, bytes]], sync: bool = True) -> None:
             except OSError as exc:
                 failed = WriteError(exc.errno, exc.strerror or str(exc), path)
                 break
+            except BaseException:                    # an interrupt as the open returned: the file may exist
+                _remove(tmp)
+                raise
             try:
                 view, done = memoryview(data), 0
                 while done < len(data):
@@ -171,27 +174,29 @@ def write_group(items: list[tuple[str, bytes]], sync: bool = True) -> None:
                 _close_and_remove((fd, tmp, path))
                 raise
             staged.append((fd, tmp, path))
+        synced = sync and FSYNC
         for i, (fd, tmp, path) in enumerate(staged):
             try:
-                if sync and FSYNC:
+                if synced:
                     os.fsync(fd)
+                staged[i] = (None, tmp, path)
+                try:
+                    os.close(fd)
+                except OSError:
+                    if not synced:                   # a write-back error only a close reports (NFS)
+                        raise
             except OSError as exc:
                 failed = WriteError(exc.errno, exc.strerror or str(exc), path)
                 for rest in staged[i:]:
                     _close_and_remove(rest)
                 del staged[i:]
                 break
-            staged[i] = (None, tmp, path)
-            try:
-                os.close(fd)
-            except OSError:                          # synced already: nothing is lost
-                pass
         while staged:
             _, tmp, path = staged[0]
             try:
                 os.replace(tmp, path)
-            except OSError as exc:
-                failed = failed or WriteError(exc.errno, exc.strerror or str(exc), path)
+            except OSError as exc:                   # the first file not in place: the one the error names
+                failed = WriteError(exc.errno, exc.strerror or str(exc), path)
                 break
             staged.pop(0)
             placed += 1

@@ -50,12 +50,11 @@ class FMUFile:
         self.vars = {v.name: v for v in self.md.modelVariables}
         #: the names of the outputs, in the model description's order (the master's plan reads them every run)
         self.output_names = [v.name for v in self.md.modelVariables if v.causality == "output"]
-        self.mtime = path.stat().st_mtime
 
     @classmethod
     def get(cls, path: Path) -> "FMUFile":
         """The file at ``path``, read and extracted once per process, and again when the file at that path is
-        another one (device, inode, modification time or size changed: a rebuilt or replaced FMU)."""
+        another one (device, inode, modification or change time or size changed: a rebuilt or replaced FMU)."""
         name = os.fspath(path)
         identity = _identity(os.stat(name))
         hit = cls._by_name.get(name)
@@ -76,7 +75,8 @@ class FMUFile:
 
 
 def _identity(st: os.stat_result) -> tuple:
-    return (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+    # the change time too: a file rewritten in place with its old modification time and size is another file
+    return (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_ctime_ns, st.st_size)
 
 
 # a forked child unpacks into a folder of its own (scenarios.extraction): its parent's may go before it does
@@ -230,8 +230,9 @@ class InstancePool:
 
     @staticmethod
     def key(file: FMUFile, name: str) -> tuple:
-        """What a kept instance is matched on: the FMU file (path, modification time) and instance name."""
-        return (file.path, file.mtime, name)
+        """What a kept instance is matched on: the FMU file (path and :attr:`FMUFile.identity`) and instance
+        name: an instance of a file since replaced is never handed out for the new one."""
+        return (file.path, file.identity, name)
 
     def take(self, name: str, file: FMUFile) -> Instance:
         try:                                      # pop, not test-then-pop: threads may share the pool

@@ -272,7 +272,7 @@ def cmd_bench(args) -> int:
             raise ScenarioError(f"no benchmark {n!r}; valid: {', '.join(BENCHMARKS)}")
     if args.against:
         from .bench_against import against
-        against(args.against, args.sweep or 200, args.pairs, Path(args.fmus))
+        against(args.against, 200 if args.sweep is None else args.sweep, args.pairs, Path(args.fmus))
         return 0
     if args.sweep:
         from .bench import bench_sweep

@@ -248,14 +248,15 @@ def _collect(name, futures, writer, result, bar, stop, records) -> None:
                                     for p in batch], worker=None)
         try:
             written = writer.write_batch(payload["results"])
-        except files.WriteError as exc:
-            _count(exc.written, records, result)         # the runs before the failed file are kept
+        except Exception as exc:
+            _count(getattr(exc, "written", ()), records, result)     # the runs before the failed file are kept
             raise
         _count(written, records, result)
         if payload["worker"]:
             result.note_worker(payload["worker"])
         if bar:
             bar.advance(len(batch))
+        del fut, payload                     # the batch's results are written: let the client drop them
         if time.perf_counter() - last_index > INDEX_EVERY_S:
             write_index(writer.runs.parent, list(records.values()), jsonl=False)
             last_index = time.perf_counter()

@@ -8,7 +8,6 @@ from __future__ import annotations
 import io
 import os
 import re
-import time
 
 import numpy as np
 
@@ -154,8 +153,7 @@ def completed(futures, stop):
         if stop is not None and stop.pressed:
             raise KeyboardInterrupt
         try:
-            fut = finished.get(timeout=POLL_S)
+            yield finished.get(timeout=POLL_S)       # not kept in a local while the next one is awaited
         except queue.Empty:
             continue
         left -= 1
-        yield fut

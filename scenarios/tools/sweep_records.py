@@ -244,13 +244,12 @@ class RecordWriter:
                 else:
                     group.append((stem + ".failed.json", text.encode()))
                 records.append((rec, text))
-        except files.WriteError as exc:
+        except Exception as exc:                     # noqa: BLE001 -- the runs before it are still written
             error = exc
-            del records[len(group):]                 # the run whose signals failed is not done
         try:
             files.write_group(group)
         except files.WriteError as exc:
-            error = error or exc
+            error = exc                              # an earlier file than any failed before
             del records[exc.placed:]
         for rec, text in records:
             rid = rec["id"]
@@ -258,7 +257,7 @@ class RecordWriter:
                 if rid in self.failed:
                     try:
                         os.unlink(os.path.join(self._runs, rid) + ".failed.json")   # an earlier failure
-                    except FileNotFoundError:
+                    except OSError:                  # gone already, or not removable: the ok record wins
                         pass
                     self.failed.discard(rid)
             else:

@@ -28,8 +28,14 @@ def test_the_rates_are_read_from_what_bench_sweep_prints():
 
 @pytest.mark.skipif(not HAS_GIT, reason="needs git and a git checkout")
 def test_an_unknown_revision_is_one_line_before_anything_runs(tmp_path):
+    (tmp_path / "X.fmu").write_bytes(b"")
     with pytest.raises(ScenarioError, match=r"^git rev-parse --verify: .*"):
         bench_against.against("no-such-revision-xyz", runs=4, pairs=1, fmu_dir=tmp_path)
+
+
+def test_a_folder_without_fmus_is_refused_before_the_other_checkout_is_built(tmp_path):
+    with pytest.raises(ScenarioError, match="no FMUs in .*build_fmus.py"):
+        bench_against.against("HEAD", runs=4, pairs=1, fmu_dir=tmp_path)
 
 
 def test_pairs_must_be_positive(tmp_path):
@@ -53,3 +59,16 @@ def test_this_checkout_against_its_own_head(fmu_dir):
     assert 0.2 < ratio < 5.0
     after = subprocess.run(["git", "-C", str(REPO), "worktree", "list"], capture_output=True, text=True).stdout
     assert after == before
+
+
+def test_a_checkout_that_lacks_a_package_is_refused(tmp_path):
+    """A package missing from the other checkout would be imported from the installed project, and the
+    comparison would time this code against itself."""
+    (tmp_path / "src" / "scenarios").mkdir(parents=True)
+    (tmp_path / "src" / "scenarios" / "__init__.py").write_text("")
+    with pytest.raises(ScenarioError, match="does not import its own scenarios and components"):
+        bench_against._imports_from(tmp_path / "src", tmp_path)
+
+
+def test_a_complete_checkout_is_accepted(tmp_path):
+    bench_against._imports_from(REPO, tmp_path)

@@ -86,3 +86,35 @@ def test_study_without_a_shared_file_system(fmu_dir, cluster):
         assert again.skipped == 30 and again.new_runs == 0
     finally:
         client.close()
+
+
+def test_completed_hands_over_every_future_once_and_sees_a_stop_flag():
+    """scenarios.tools.sweep_cluster.completed: futures finished before, after and cancelled, each handed
+    over once; a stop flag raised while it waits ends the wait within POLL_S."""
+    import threading
+
+    from dask.distributed import Client, Event
+
+    from scenarios.tools.sweep_cluster import completed
+
+    class Flag:
+        pressed = False
+
+    with Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:
+        early = [client.submit(lambda i: i, i, pure=False) for i in range(3)]
+        for f in early:
+            f.result()
+        late = [client.submit(lambda i: (time.sleep(0.05), i)[1], i, pure=False) for i in (10, 11)]
+        cancelled = client.submit(lambda e: e.wait(), Event("never"), pure=False)
+        cancelled.cancel()
+        futures = {f: None for f in early + late + [cancelled]}
+        got = list(completed(futures, Flag()))
+        assert sorted(f.key for f in got) == sorted(f.key for f in futures)
+        assert len(got) == len(futures)
+
+        blocked = {client.submit(lambda e: e.wait(), Event("blocked"), pure=False): None}
+        flag = Flag()
+        threading.Timer(0.1, lambda: setattr(flag, "pressed", True)).start()
+        with pytest.raises(KeyboardInterrupt):           # without the flag this would wait for ever
+            list(completed(blocked, flag))
+        Event("blocked").set()

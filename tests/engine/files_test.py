@@ -22,16 +22,88 @@ def _left(folder):
     return sorted(p.name for p in folder.iterdir())
 
 
-def test_a_group_is_written_whole_and_every_file_is_synced(tmp_path, monkeypatch):
-    synced = []
-    real = os.fsync
+def test_a_group_is_written_whole_and_every_file_is_synced_before_any_rename(tmp_path, monkeypatch):
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        events.append(("fsync", os.readlink(f"/proc/self/fd/{fd}")))
+        real_fsync(fd)
+
+    def replace(a, b):
+        events.append(("replace", str(a)))
+        real_replace(a, b)
+
     monkeypatch.setattr(files, "FSYNC", True)
-    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
     items = _items(tmp_path, 5)
     files.write_group(items)
     assert _left(tmp_path) == [f"f{i}.json" for i in range(5)]
     assert all(open(p, "rb").read() == data for p, data in items)
-    assert len(synced) == 5                   # each file its own fsync: the promise does not rest on ext4
+    # each temporary its own fsync (the promise does not rest on ext4), all of them before the first rename
+    assert [e[0] for e in events] == ["fsync"] * 5 + ["replace"] * 5
+    assert [e[1] for e in events[:5]] == [e[1] for e in events[5:]]
+    assert len(set(e[1] for e in events[:5])) == 5
+
+
+def test_a_failed_rename_names_the_first_file_not_in_place(tmp_path, monkeypatch):
+    """Two failures, the open of item 3 and then the rename of item 1: the error names item 1, the first file
+    that is not in place, and only item 0 is."""
+    items = _items(tmp_path, 5)
+    real_replace = os.replace
+
+    def full(path):
+        if str(path) == items[3][0]:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    def replace(a, b):
+        if str(b) == items[1][0]:
+            raise OSError(errno.EIO, os.strerror(errno.EIO))
+        real_replace(a, b)
+
+    monkeypatch.setattr(files, "BEFORE_WRITE", full)
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(files.WriteError) as err:
+        files.write_group(items)
+    assert err.value.filename == items[1][0] and err.value.placed == 1 and err.value.errno == errno.EIO
+    assert _left(tmp_path) == ["f0.json"]
+
+
+def test_a_close_that_reports_a_lost_write_fails_when_nothing_was_synced(tmp_path, monkeypatch):
+    """Without fsync (HYDROSERVO_FSYNC=0) a write-back error shows only at the close (NFS): that file and the
+    ones after it are not put in place."""
+    items = _items(tmp_path, 3)
+    real_close = os.close
+    closing = []
+
+    def close(fd):
+        real_close(fd)
+        closing.append(fd)
+        if len(closing) == 2:
+            raise OSError(errno.EIO, os.strerror(errno.EIO))
+
+    monkeypatch.setattr(os, "close", close)
+    with pytest.raises(files.WriteError) as err:
+        files.write_group(items, sync=False)
+    monkeypatch.setattr(os, "close", real_close)
+    assert err.value.filename == items[1][0] and err.value.placed == 1
+    assert _left(tmp_path) == ["f0.json"]
+
+
+def test_an_interrupt_as_a_temporary_is_opened_leaves_nothing(tmp_path, monkeypatch):
+    real_open = os.open
+
+    def opened_then_interrupted(path, flags, mode=0o777):
+        fd = real_open(path, flags, mode)
+        os.close(fd)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "open", opened_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        files.write_group(_items(tmp_path, 2))
+    monkeypatch.setattr(os, "open", real_open)
+    assert _left(tmp_path) == []
 
 
 def test_a_group_replaces_older_files(tmp_path):
@@ -110,11 +182,27 @@ def test_a_batch_of_records_is_written_in_order_with_its_index_lines(tmp_path):
 def test_a_later_success_removes_the_earlier_failure(tmp_path):
     writer = RecordWriter(tmp_path)
     writer.write_batch([_result(0, ok=False)])
+    assert writer.failed == {"run0"}
     writer.close()
     writer = RecordWriter(tmp_path)
+    assert writer.failed == {"run0"}                  # read from the folder
     writer.write_batch([_result(0)])
+    assert writer.failed == set()
     writer.close()
     assert "run0.failed.json" not in _left(tmp_path / "runs")
+
+
+def test_an_unexpected_error_mid_batch_still_writes_the_runs_before_it(tmp_path):
+    """Not a disk error (a result without its signals): the runs before it are written, counted in
+    ``written``, and the error goes on to the caller."""
+    writer = RecordWriter(tmp_path)
+    broken = _result(1)
+    broken["csv"] = None
+    with pytest.raises(AttributeError) as err:
+        writer.write_batch([_result(0), broken, _result(2)])
+    writer.close()
+    assert [r["id"] for r in err.value.written] == ["run0"]
+    assert "run0.json" in _left(tmp_path / "runs") and "run1.json" not in _left(tmp_path / "runs")
 
 
 @pytest.mark.parametrize("fail_on", ["run2.csv", "run2.json", "index.jsonl"])
