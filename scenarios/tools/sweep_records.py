@@ -126,19 +126,24 @@ def load_records(out: Path, warn: Callable[[str], None] | None = None) -> dict[s
             warn(f"skipping {f}: {why}; its run will be done again")
             continue
         if rec["status"] == "ok":
-            if not all(_nonempty(runs / f"{stem}{ext}") for ext in (".csv", ".meta.json")):
-                continue                     # its signals were deleted, or lost in an OS crash: run it again
+            if not _signals_whole(runs, stem, rec.get("signal_bytes")):
+                continue                     # its signals were deleted, or lost or cut in an OS crash: run it again
             found[stem] = rec
         elif found.get(stem, {}).get("status") != "ok":
             found[stem] = rec
     return found
 
 
-def _nonempty(path: Path) -> bool:
+def _signals_whole(runs: Path, stem: str, sizes) -> bool:
+    """The run's CSV and meta are there, of the sizes its record gives (``signal_bytes``; a record written
+    before it was kept: not empty)."""
     try:
-        return path.stat().st_size > 0
+        have = [(runs / f"{stem}{ext}").stat().st_size for ext in (".csv", ".meta.json")]
     except OSError:
         return False
+    if isinstance(sizes, list) and len(sizes) == 2 and all(isinstance(n, int) for n in sizes):
+        return have == sizes
+    return all(n > 0 for n in have)
 
 
 def _warn(text: str) -> None:
@@ -229,20 +234,21 @@ class RecordWriter:
                 rec = res["record"]
                 if self.study:
                     rec["study"] = self.study
+                stem = os.path.join(self._runs, rec["id"])
+                if rec["status"] == "ok":
+                    # only the records are synced; the signals' sizes go into the record and are checked on
+                    # resume, so an OS crash that loses or cuts them reruns the run
+                    signals = res["csv"].encode()
+                    meta = json.dumps(res["meta"], default=float).encode()
+                    rec["signal_bytes"] = [len(signals), len(meta)]
+                    files.write_bytes(stem + ".csv", signals, sync=False)
+                    files.write_bytes(stem + ".meta.json", meta, sync=False)
                 # one-line JSON: json's C encoder (an indented file takes its Python encoder, 4 times slower,
                 # and the client's time is taken from the workers on a small machine); the record's text goes
                 # to both its file and the index
                 text = json.dumps(rec, default=float)
-                stem = os.path.join(self._runs, rec["id"])
-                if rec["status"] == "ok":
-                    # only the records are synced; the signals are checked for on resume, so an OS crash that
-                    # loses them reruns the run
-                    files.write_bytes(stem + ".csv", res["csv"].encode(), sync=False)
-                    files.write_bytes(stem + ".meta.json", json.dumps(res["meta"], default=float).encode(),
-                                      sync=False)
-                    group.append((stem + ".json", text.encode()))      # a run counts as done from here
-                else:
-                    group.append((stem + ".failed.json", text.encode()))
+                # a run counts as done from its .json on
+                group.append((stem + (".json" if rec["status"] == "ok" else ".failed.json"), text.encode()))
                 records.append((rec, text))
         except Exception as exc:                     # noqa: BLE001 -- the runs before it are still written
             error = exc

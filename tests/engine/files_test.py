@@ -233,3 +233,25 @@ def test_a_full_disk_mid_batch_keeps_the_runs_before_it(tmp_path, monkeypatch, f
     else:
         assert written == done == lines == ["run0", "run1"]
     assert not [f for f in runs if files.is_temp(tmp_path / "runs" / f)]
+
+
+def test_a_run_whose_signals_were_cut_is_not_done(tmp_path):
+    """The record keeps its signals' sizes: a CSV or meta cut short (an OS crash before the page cache was
+    written back) or grown makes the run one to do again; a record written before the sizes were kept still
+    counts when its files are not empty."""
+    from scenarios.tools.sweep_records import load_records
+
+    writer = RecordWriter(tmp_path)
+    writer.write_batch([_result(i) for i in range(4)])
+    writer.close()
+    runs = tmp_path / "runs"
+    rec = json.loads((runs / "run0.json").read_text())
+    assert rec["signal_bytes"] == [(runs / "run0.csv").stat().st_size, (runs / "run0.meta.json").stat().st_size]
+    with open(runs / "run1.csv", "r+b") as fh:
+        fh.truncate((runs / "run1.csv").stat().st_size - 1)
+    with open(runs / "run2.meta.json", "ab") as fh:
+        fh.write(b" ")
+    old = json.loads((runs / "run3.json").read_text())
+    del old["signal_bytes"]
+    (runs / "run3.json").write_text(json.dumps(old))
+    assert sorted(load_records(tmp_path)) == ["run0", "run3"]
