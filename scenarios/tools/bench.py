@@ -172,8 +172,8 @@ def targets(lines: list[BenchLine]) -> list[str]:
         ms = FIXED_COST_MS["reset_kept_instances"]
         out.append(f"target fixed cost of a 20-step velocity_step run (instances kept) <= 3 ms: {ms:.1f} ms "
                    f"{verdict(ms <= 3.0)}")
-    out.append("target 200 short runs on 2 workers >= 2x the rate before issue 23: `bench --sweep 200` prints the "
-               "rate; the rate before is measured against the code before (docs/performance.md)")
+    out.append("target 200 short runs on 2 workers >= 2x the rate before issue 23: `bench --sweep 200 --against "
+               "70d43cf` measures it against the code before, pair by pair (docs/performance.md)")
     for line in out:
         print(line, flush=True)
     return out
