@@ -81,8 +81,10 @@ def run_point(name: str, settings: dict[str, Any], out: str, fmu_dir: str | None
 
     res = run_one(name, settings, Path(fmu_dir or DEFAULT_FMU_DIR))
     writer = RecordWriter(Path(out))
-    writer.write(res)
-    writer.close()
+    try:
+        writer.write(res)
+    finally:
+        writer.close()
     if res["record"]["status"] != "ok":
         raise RuntimeError(res["record"]["error"])
     return res["record"]
