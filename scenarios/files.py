@@ -110,28 +110,45 @@ def write_text(path: Path, text: str, sync: bool = True) -> None:
 def write_bytes(path: str, data: bytes, sync: bool = True) -> None:
     """``path`` (a string) with ``data``, complete or not at all: :func:`write_text` in plain system calls, for
     the small files a sweep's client writes for every run (pathlib and a text layer were half its time)."""
-    head, name = os.path.split(path)
-    tmp = os.path.join(head, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    tmp = None
     try:
-        _env_fault(Path(path))
-        if BEFORE_WRITE is not None:
-            BEFORE_WRITE(Path(path))
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        fd, tmp = _temporary(path)
         try:
-            view, done = memoryview(data), 0
-            while done < len(data):
-                done += os.write(fd, view[done:])
+            _write_all(fd, data)
             if sync and FSYNC:
                 os.fsync(fd)
         finally:
             os.close(fd)
         os.replace(tmp, path)
     except OSError as exc:
-        _remove(tmp)
+        if tmp is not None:
+            _remove(tmp)
         raise WriteError(exc.errno, exc.strerror or str(exc), path) from None
     except BaseException:
+        if tmp is not None:
+            _remove(tmp)
+        raise
+
+
+def _temporary(path: str) -> tuple[int, str]:
+    """A new temporary of ``path``'s in its folder, open for writing, and its name (the test hooks run first);
+    whatever fails, nothing is left behind."""
+    head, name = os.path.split(path)
+    tmp = os.path.join(head, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        _env_fault(Path(path))
+        if BEFORE_WRITE is not None:
+            BEFORE_WRITE(Path(path))
+        return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644), tmp
+    except BaseException:                            # an interrupt as the open returned: the file may exist
         _remove(tmp)
         raise
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view, done = memoryview(data), 0
+    while done < len(data):
+        done += os.write(fd, view[done:])
 
 
 def write_group(items: list[tuple[str, bytes]], sync: bool = True) -> None:
@@ -149,23 +166,13 @@ def write_group(items: list[tuple[str, bytes]], sync: bool = True) -> None:
     placed = 0
     try:
         for path, data in items:
-            head, name = os.path.split(path)
-            tmp = os.path.join(head, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
             try:
-                _env_fault(Path(path))
-                if BEFORE_WRITE is not None:
-                    BEFORE_WRITE(Path(path))
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+                fd, tmp = _temporary(path)
             except OSError as exc:
                 failed = WriteError(exc.errno, exc.strerror or str(exc), path)
                 break
-            except BaseException:                    # an interrupt as the open returned: the file may exist
-                _remove(tmp)
-                raise
             try:
-                view, done = memoryview(data), 0
-                while done < len(data):
-                    done += os.write(fd, view[done:])
+                _write_all(fd, data)
             except OSError as exc:
                 failed = WriteError(exc.errno, exc.strerror or str(exc), path)
                 _close_and_remove((fd, tmp, path))   # the item that failed is not put in place
