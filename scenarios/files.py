@@ -109,25 +109,9 @@ def write_text(path: Path, text: str, sync: bool = True) -> None:
 
 def write_bytes(path: str, data: bytes, sync: bool = True) -> None:
     """``path`` (a string) with ``data``, complete or not at all: :func:`write_text` in plain system calls, for
-    the small files a sweep's client writes for every run (pathlib and a text layer were half its time)."""
-    tmp = None
-    try:
-        fd, tmp = _temporary(path)
-        try:
-            _write_all(fd, data)
-            if sync and FSYNC:
-                os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except OSError as exc:
-        if tmp is not None:
-            _remove(tmp)
-        raise WriteError(exc.errno, exc.strerror or str(exc), path) from None
-    except BaseException:
-        if tmp is not None:
-            _remove(tmp)
-        raise
+    the small files a sweep's client writes for every run (pathlib and a text layer were half its time); a
+    group of one (:func:`write_group`)."""
+    write_group([(path, data)], sync)
 
 
 def _temporary(path: str) -> tuple[int, str]:

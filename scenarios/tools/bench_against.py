@@ -45,8 +45,13 @@ def _git(repo: Path, *args: str) -> str:
     return out.stdout
 
 
+def _env(src: Path, tmp: Path) -> dict:
+    """A child's environment: ``src``'s packages first, ``tmp`` as its temporary folder."""
+    return dict(os.environ, PYTHONPATH=str(src), TMPDIR=str(tmp))
+
+
 def _sweep(src: Path, fmus: Path, runs: int, tmp: Path, workers: int = 2) -> dict[int, float]:
-    env = dict(os.environ, PYTHONPATH=str(src), TMPDIR=str(tmp))
+    env = _env(src, tmp)
     try:
         out = subprocess.run([sys.executable, "-m", "scenarios", "bench", "--sweep", str(runs), "--fmus", str(fmus)],
                              cwd=src, env=env, capture_output=True, text=True, timeout=1800)
@@ -62,7 +67,7 @@ def _sweep(src: Path, fmus: Path, runs: int, tmp: Path, workers: int = 2) -> dic
 def _imports_from(src: Path, tmp: Path) -> None:
     """Refuse a checkout whose processes would import the project's packages from anywhere else (a package
     missing from ``src`` would silently come from the installed project)."""
-    env = dict(os.environ, PYTHONPATH=str(src), TMPDIR=str(tmp))
+    env = _env(src, tmp)
     out = subprocess.run([sys.executable, "-c", "import scenarios, components; print(scenarios.__file__); "
                           "print(components.__file__)"], cwd=src, env=env, capture_output=True, text=True,
                          timeout=300)
@@ -99,7 +104,7 @@ def against(rev: str, runs: int = 200, pairs: int = 8, fmu_dir: Path | None = No
         _git(here, "worktree", "add", "--detach", "--force", str(old), commit)
         try:
             _imports_from(old, scratch)
-            env = dict(os.environ, PYTHONPATH=str(old), TMPDIR=str(scratch))
+            env = _env(old, scratch)
             try:
                 built = subprocess.run([sys.executable, "build_fmus.py", "--dest", str(tmp / "fmus"), "--quiet"],
                                        cwd=old, env=env, capture_output=True, text=True, timeout=1800)
