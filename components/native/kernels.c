@@ -424,6 +424,45 @@ int hs_expm6(const double *a_in, double *out) {
     return 0;
 }
 
+/* The last column of exp(A) through a balanced matrix: B = D^-1 A D with D a diagonal of powers of two
+   (Parlett and Reinsch's balancing, radix 2, as LAPACK's dgebal without permutations), exp(A) = D exp(B) D^-1.
+   Scaling by powers of two is exact, so B is A's similarity transform without rounding; what changes is the
+   exponential's work and error.  The cylinder's augmented matrix mixes pressures (1e6 Pa) with positions
+   (1e-3 m): its 1-norm is about 8e6 at a 0.1 ms step, which asks for about 21 squarings, each adding rounding;
+   balanced it is about 2 (no squaring), the step's cost falls to a fraction and the last column is correct
+   to a few units in the last place against 50 digits (scipy's unbalanced expm: 1e-11 to 2e-10 relative).
+   ``col``: exp(A)[:, 5]; -1 if the exponential fails (not finite, more scaling than hs_expm6 accepts). */
+static int expm6_last_column_balanced(const double *a_in, double *col) {
+    Mat b, e;
+    double d[EN];
+    for (int i = 0; i < EN * EN; i++) b[i] = a_in[i];
+    for (int i = 0; i < EN; i++) d[i] = 1.0;
+    for (int sweep = 0, done = 0; !done && sweep < 64; sweep++) {
+        done = 1;
+        for (int i = 0; i < EN; i++) {
+            double c = 0.0, r = 0.0;
+            for (int j = 0; j < EN; j++) {
+                if (j == i) continue;
+                c += fabs(b[j * EN + i]);
+                r += fabs(b[i * EN + j]);
+            }
+            if (!(c > 0.0 && r > 0.0) || !isfinite(c + r)) continue;
+            double g = r / 2.0, f = 1.0, sum = c + r;
+            while (c < g && f < 0x1p500) { f *= 2.0; c *= 4.0; }
+            g = r * 2.0;
+            while (c > g && f > 0x1p-500) { f /= 2.0; c /= 4.0; }
+            if ((c + r) / f < 0.95 * sum) {
+                done = 0;
+                d[i] *= f;
+                for (int j = 0; j < EN; j++) { b[i * EN + j] /= f; b[j * EN + i] *= f; }
+            }
+        }
+    }
+    if (hs_expm6(b, e) != 0) return -1;
+    for (int i = 0; i < EN; i++) col[i] = d[i] * e[i * EN + 5] / d[5];
+    return 0;
+}
+
 /*
  * hs_cylinder_step -- components/cylinder.py, DoubleActingCylinder.step (exponential Rosenbrock-Euler
  * sub-steps on the augmented matrix [[J, f], [0, 0]] dt) and what the adapter publishes of the new state
@@ -573,7 +612,8 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
     double dt = h / (double)ns;
     double aa = c[C_AA], ab = c[C_AB], ci = c[C_CI];
     double x0 = in[CI_X], x1 = in[CI_X + 1], y = in[CI_X + 2], v = in[CI_X + 3], tau = 0.0;
-    Mat aug, e;
+    Mat aug;
+    double e[EN];
     for (int i = 0; i < EN * EN; i++) aug[i] = 0.0;
     for (long i = 0; i < ns; i++) {
         Deriv d;
@@ -604,8 +644,8 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
         r3[2] = -(z.load[L_K] + d.kst) / d.m * dt; r3[3] = -(d.dfr + z.load[L_B] + d.bst) / d.m * dt;
         r3[4] = -z.load[L_DFDT] / d.m * dt; r3[5] = d.acc * dt;
         aug[4 * EN + 5] = dt;
-        if (hs_expm6(aug, e) != 0) return -1;
-        x0 += e[0 * EN + 5]; x1 += e[1 * EN + 5]; y += e[2 * EN + 5]; v += e[3 * EN + 5]; tau += e[4 * EN + 5];
+        if (expm6_last_column_balanced(aug, e) != 0) return -1;
+        x0 += e[0]; x1 += e[1]; y += e[2]; v += e[3]; tau += e[4];
     }
     out[CO_X] = x0; out[CO_X + 1] = x1; out[CO_X + 2] = y; out[CO_X + 3] = v;
     cyl_outputs(&z, out + CO_X, h, out);
@@ -613,3 +653,4 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
     out[CO_N] = (double)ns;
     return 0;
 }
+

@@ -224,6 +224,39 @@ def test_expm6_on_the_cylinders_own_matrices_against_50_digits(lib):
     assert max(errors) < 2e-11, (max(errors), max(errors_scipy))
 
 
+def test_cylinder_kernel_step_is_the_exponential_of_its_matrix_to_50_digits(lib):
+    """The kernel's step balances the augmented matrix (powers of two, exact) before its exponential: one
+    sub-step's increment against mpmath's exponential of the same matrix at 50 digits, in the units of each
+    state's own scale (the pressures' range, the stroke, 0.1 m/s); measured: worst 3.3e-15, where the Python
+    form's unbalanced scipy.linalg.expm is off by up to 4.7e-13 (about 21 squarings at a norm of 8e6)."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    from components.adapters.kernels import CylinderKernel
+
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 50
+    rng = random.Random(12)
+    worst = worst_scipy = 0.0
+    cases = 0
+    while cases < 150:
+        cyl, h, tau_q, x, qa, qb, load, fields = _cylinder_case(rng, rng.random() < 0.5)
+        if h > cyl.h_max:
+            continue                     # one sub-step: its matrix is the one built below
+        cases += 1
+        f, j = cyl.rhs(np.array(x), 0.0, qa, qb, load)
+        aug = np.zeros((6, 6))
+        aug[:5, :5] = j * h
+        aug[:5, 5] = f * h
+        exact = np.array(mp.expm(mp.matrix(aug.tolist())).tolist(), dtype=float)[:4, 5]
+        got, _ = CylinderKernel(lib, cyl).step(h, tau_q, x, _fields(qa), _fields(qb), fields)
+        scales = np.array((7e6, 7e6, cyl.stroke, 0.1))
+        want = np.array(x) + exact
+        worst = max(worst, float(np.max(np.abs(np.array(got) - want) / scales)))
+        worst_scipy = max(worst_scipy, float(np.max(np.abs(np.array(x) + expm(aug)[:4, 5] - want) / scales)))
+    assert worst <= worst_scipy and worst < 2e-14, (worst, worst_scipy)
+
+
 @pytest.mark.parametrize("cavitation", [False, True])
 def test_cylinder_kernel_steps_as_the_python_form(lib, cavitation):
     from components.adapters.kernels import CylinderKernel
@@ -238,7 +271,7 @@ def test_cylinder_kernel_steps_as_the_python_form(lib, cavitation):
         scales = (7e6, 7e6, cyl.stroke, 0.1)
         worst = max(worst, max(abs(g - w) / s for g, w, s in zip(got, want, scales)))
         assert _bits([v for _, v in named]) == _bits(_cylinder_published(cyl, got, h, qa, qb, load))
-    assert worst < 1e-11, worst          # measured: 1.4e-12 (a case at an end stop)
+    assert worst < 1e-11, worst          # measured: 1.4e-12 and 3.8e-12: the Python form's own error
 
 
 def test_cylinder_kernel_declines_a_step_beyond_the_substep_limit(lib):
