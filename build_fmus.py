@@ -181,8 +181,10 @@ GUARD_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", "-Wl,-
 
 
 KERNELS_SOURCE = ROOT / "components" / "native" / "kernels.c"
-#: the kernels give the Python forms' floats to the bit: IEEE arithmetic as written, no fused multiply-adds
-KERNEL_CFLAGS = ("-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-fno-fast-math")
+#: the kernels give the Python forms' floats to the bit: IEEE arithmetic as written, no fused multiply-adds.
+#: -O3 vectorises loops over independent entries (the 6x6 products of the cylinder's exponential) without
+#: reordering any entry's own operations (no -ffast-math): the cylinder's step 0.75 of its time at -O2
+KERNEL_CFLAGS = ("-shared", "-fPIC", "-O3", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", "-fno-fast-math")
 
 
 def compile_kernels(out: Path) -> Path | None:
@@ -574,7 +576,17 @@ def main(argv: list[str] | None = None) -> int:
                     return 2
                 if not args.quiet:
                     print(f"built {fmu}" + ("" if guarded else f" (without the fmi{fmi}Error guard)"))
+            forget_package(package[0])
     return 0
+
+
+def forget_package(package_name: str) -> None:
+    """Take the bundled package that pythonfmu's builder imported from the staging folder (and the entry
+    scripts) out of ``sys.modules``.  Left there, an FMU of this build instantiated later in the same process
+    would import that copy instead of its own extraction: the staging folder is gone by then, and with it the
+    compiled kernels and native steps (every step would run the Python forms)."""
+    for module in [m for m in sys.modules if m == package_name or m.startswith((package_name + ".", package_name + "_"))]:
+        del sys.modules[module]
 
 
 if __name__ == "__main__":

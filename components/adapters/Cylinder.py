@@ -6,12 +6,15 @@ import numpy as np
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
 from .kernels import CylinderKernel, kernel_of
-from .ports import chamber_port, port_fields
+from .ports import chamber_port, port_field_names, port_fields
 from ..cylinder import SPECS, DoubleActingCylinder
 from ..interfaces import TranslationalLoadPort, evaluation_offset
 
 #: the translational load port's inputs, in TranslationalLoadPort's field order (its tau_lin apart)
-_LOAD_FIELDS = operator.attrgetter("F_load", "k_load", "b_load", "m_load", "y_lin", "v_lin", "dF_dt")
+_LOAD_NAMES = ("F_load", "k_load", "b_load", "m_load", "y_lin", "v_lin", "dF_dt")
+_LOAD_FIELDS = operator.attrgetter(*_LOAD_NAMES)
+#: the length of CylinderKernel's constants (kernels.c: C_COUNT), followed in the native body by the state
+_CONSTANTS = 18
 
 
 class Cylinder(Fmi2Slave):
@@ -23,6 +26,11 @@ class Cylinder(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_cylinder): the step below with the kernel, on the exchange block
+    NATIVE = "cylinder"
+    NATIVE_GATHER = ("t_Q", "t_F", *port_field_names("A"), *port_field_names("B"), *_LOAD_NAMES)
+    NATIVE_SCATTER = CylinderKernel.NAMES
+    NATIVE_BODY = _CONSTANTS + 4
 
     def build(self, params):
         self.physics = DoubleActingCylinder(params)
@@ -68,6 +76,17 @@ class Cylinder(Fmi2Slave):
         ports = self._ports(tau_q, tau_f)          # the step's inputs: the same ports for the step and the rates
         self.x = self.physics.step(self.x, h, *ports)
         self._publish(h, tau_q, tau_f, ports)
+
+    def native_prime(self, mem, body, h):
+        kernel = self.__dict__.get("_kernel")
+        if not kernel or kernel.physics is not self.physics:
+            return False
+        mem[body:body + _CONSTANTS] = list(kernel.constants)
+        mem[body + _CONSTANTS:body + _CONSTANTS + 4] = [float(c) for c in self.x]
+        return True
+
+    def native_take(self, mem, body):
+        self.x = mem[body + _CONSTANTS:body + _CONSTANTS + 4]
 
     def internal_state(self):
         return [float(c) for c in self.x]

@@ -5,6 +5,10 @@ from .kernels import PressureValveKernel, kernel_of
 from .ports import publish_orifice
 from ..pressure_valve import SPECS, ProportionalPressureValve
 
+#: the native body (kernels.c: hs_native_pressure_valve): the kernel's 7 constants and the spool, then
+#: discretisations of up to _SLOTS step sizes, each the step size and its 8 values
+_SLOT0, _SLOTS, _SLOT = 7 + 2, 4, 9
+
 
 class ProportionalValve(Fmi2Slave):
     SPEC = FMUS["ProportionalValve"]
@@ -15,6 +19,12 @@ class ProportionalValve(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_pressure_valve): the kernel's step below, on the exchange block, for
+    # the step sizes whose discretisations its own steps made
+    NATIVE = "pressure_valve"
+    NATIVE_GATHER = ("v_i", "p_A", "p_B", "dpA_dt", "dpB_dt", "dvi_dt")
+    NATIVE_SCATTER = (*PressureValveKernel.NAMES, "t_Q")
+    NATIVE_BODY = _SLOT0 + _SLOTS * _SLOT
 
     def build(self, params):
         self.physics = ProportionalPressureValve(params)
@@ -49,6 +59,26 @@ class ProportionalValve(Fmi2Slave):
         self.spool = self.physics.spool_step(self.spool, self.v_i, self.p_A, self.p_B, h, self.dpA_dt, self.dpB_dt,
                                              self.dvi_dt)
         self._publish(t + h)
+
+    def native_prime(self, mem, body, h):
+        kernel = self.__dict__.get("_kernel")
+        if not kernel or kernel.physics is not self.physics or not self.physics.has_discretisation(h):
+            return False
+        mem[body:body + _SLOT0] = [*kernel.constants, *self.spool]
+        slots = [mem[body + _SLOT0 + k * _SLOT] for k in range(_SLOTS)]
+        if h not in slots or kernel is not self.__dict__.get("_native_kernel"):
+            if kernel is not self.__dict__.get("_native_kernel"):       # a new physics: its own discretisations
+                self._native_kernel, self._native_next = kernel, 0
+                for k in range(_SLOTS):
+                    mem[body + _SLOT0 + k * _SLOT] = 0.0
+            phi, gamma0, gamma1 = self.physics._discretisation(h)
+            at = body + _SLOT0 + self._native_next * _SLOT
+            mem[at:at + _SLOT] = [h, *phi, *gamma0, *gamma1]
+            self._native_next = (self._native_next + 1) % _SLOTS
+        return True
+
+    def native_take(self, mem, body):
+        self.spool = (mem[body + _SLOT0 - 2], mem[body + _SLOT0 - 1])
 
     def internal_state(self):
         return list(self.spool)

@@ -1,4 +1,6 @@
 """FMU adapter: a signal source (step, ramp, sine ...) -- physics in components.sources."""
+import math
+
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
 from ..sources import DEFAULTS, SPECS, from_parameters, rate_from_parameters
@@ -16,6 +18,10 @@ class SignalSource(Fmi2Slave):
     PARAMETERS = SPECS
     PHYSICS = staticmethod(_signal_and_rate)
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_signal_source): the signal and its rate at the step's end
+    NATIVE = "signal_source"
+    NATIVE_SCATTER = ("y", "dy_dt")
+    NATIVE_BODY = 13
 
     @classmethod
     def default_values(cls):
@@ -31,3 +37,11 @@ class SignalSource(Fmi2Slave):
 
     def advance(self, t, h):
         self._publish(t + h)
+
+    def native_prime(self, mem, body, h):
+        # the parameters the signal was built from (fixed after the initialisation; a restored state rebuilds it
+        # from its own), and 2 pi f as components.sources computes it
+        mem[body:body + 13] = [self.kind, self.value, self.initial, self.final, self.time, self.start, self.stop,
+                               self.rate, self.amplitude, self.frequency, self.offset, self.phase,
+                               2.0 * math.pi * self.frequency]
+        return True

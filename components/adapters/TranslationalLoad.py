@@ -12,6 +12,11 @@ class TranslationalLoad(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_translational_load): advance below, on the exchange block
+    NATIVE = "translational_load"
+    NATIVE_GATHER = ("y", "v", "F_ext", "dFext_dt")
+    NATIVE_SCATTER = ("F_load", "k_load", "b_load", "m_load", "y_lin", "v_lin", "dF_dt", "t_F")
+    NATIVE_BODY = 4
 
     def build(self, params):
         self.physics = Physics(params)
@@ -25,3 +30,8 @@ class TranslationalLoad(Fmi2Slave):
 
     def advance(self, t, h):
         self._publish(t, h)
+
+    def native_prime(self, mem, body, h):
+        p = self.physics
+        mem[body:body + 4] = [p.k, p.b, p.m, p.y0]
+        return True

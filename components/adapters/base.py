@@ -92,8 +92,14 @@ from ..registry import Var  # noqa: F401  (the adapters' variable type; the tabl
 #: of (address, length) that hands this instance the guard's exchange block; never a variable of an FMU
 LINK_VR = 2147480000
 #: the block's control words after its values (guard_common.h: ``XW_PENDING``, ``XW_FRESH``, ``XW_ACK``, and
-#: ``XW_STEP_FN``, ``XW_SELF``: the addresses of :func:`_direct_step` and of the instance, for the direct step)
-XW_PENDING, XW_FRESH, XW_ACK, XW_STEP_FN, XW_SELF, XW_WORDS = 0, 1, 2, 3, 4, 5
+#: ``XW_STEP_FN``, ``XW_SELF``: the addresses of :func:`_direct_step` and of the instance, for the direct step;
+#: ``XW_NATIVE_FN``, ``XW_NATIVE_MEM``, ``XW_PULL_FN``: the native step's function and memory, and
+#: :func:`_native_pull`)
+XW_PENDING, XW_FRESH, XW_ACK, XW_STEP_FN, XW_SELF, XW_NATIVE_FN, XW_NATIVE_MEM, XW_PULL_FN, XW_WORDS = range(9)
+#: the native step's memory header (components/native/kernels.c: ``NM_*``): the body is current, the end of
+#: the last native step, (a spare word,) where the gather map, the scatter map and the body start; the
+#: header's length
+NM_READY, NM_TIME, NM_GATHER, NM_SCATTER, NM_BODY, NM_HEADER = 0, 1, 3, 4, 5, 8
 #: what :func:`_direct_step` adds to the step's status when the step left log messages for the guard to flush
 DIRECT_FLUSH = 8
 
@@ -155,6 +161,21 @@ def _direct_step(slave, current_time: float, step_size: float) -> int:
     return status + (DIRECT_FLUSH if slave.log_queue else 0)
 
 
+def _native_pull(slave) -> int:
+    """Bring ``slave`` up to date after native steps (guard_common.h, "the native step"): its outputs from the
+    exchange block, its clock and its state from the native memory.  0, or 3 if that failed (the guard then
+    reports the call as failed)."""
+    try:
+        unpack, offset, names = slave._x_out_names
+        slave.__dict__.update(zip(names, unpack(slave._xblock, offset)))
+        mem = slave._nmem
+        slave.fmu_time = mem[NM_TIME]
+        slave.native_take(mem, slave._nbody)
+        return 0
+    except BaseException:        # noqa: BLE001  (reported by the guard; nothing may escape into C)
+        return 3
+
+
 #: adapter class -> its pythonfmu variable table (value reference -> variable), made by its first instance:
 #: registering 30-40 variables was a third of the cost of an instantiation or reset
 _VARIABLES: dict[type, dict] = {}
@@ -166,6 +187,8 @@ _LINKS: dict[type, tuple] = {}
 _GETTERS: dict[tuple[type, str], Any] = {}
 #: adapter class -> its parameters' default values (:meth:`HydroSlave.default_values`), read once
 _DEFAULTS: dict[type, dict] = {}
+#: (adapter class, shared variable table) -> (gather map, scatter map, memory length) of its native step
+_NATIVE_MAPS: dict[type, tuple] = {}
 
 
 class HydroSlave(_RuntimeSlave):
@@ -187,6 +210,14 @@ class HydroSlave(_RuntimeSlave):
     #: overflow is an error the host is told about, not a warning on stderr (plain-float physics raises
     #: OverflowError itself or yields inf, which the finite-output check catches; the context costs 1.4 us)
     NUMPY_PHYSICS = False
+    #: the native step (components/native/kernels.c: ``hs_native_<NATIVE>``): the whole step in C, taken by the
+    #: guard on the exchange block without entering Python; "" for none.  ``NATIVE_GATHER``: the variables it
+    #: reads, ``NATIVE_SCATTER``: those it writes, in kernels.c's order; ``NATIVE_BODY``: the length of its
+    #: constants and state, written by :meth:`native_prime` after each of the adapter's own steps
+    NATIVE = ""
+    NATIVE_GATHER: tuple[str, ...] = ()
+    NATIVE_SCATTER: tuple[str, ...] = ()
+    NATIVE_BODY = 0
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
@@ -221,6 +252,8 @@ class HydroSlave(_RuntimeSlave):
         self.guarded = GUARDED
         #: the guard's exchange block (:meth:`_link`), or None: every value then comes through get/set calls
         self._xblock = None
+        #: the native step's memory (:meth:`_native_link`), or None
+        self._nmem = None
 
     def _register_variables(self, defaults: dict[str, float]) -> None:
         """Register the parameters, inputs and outputs with pythonfmu (the first instance of a class; later
@@ -410,9 +443,14 @@ class HydroSlave(_RuntimeSlave):
         except FMUInputError:
             if not self.guarded:
                 raise
+        finally:
+            if self._nmem is not None:      # the first step is the adapter's own: it writes the native memory
+                self._nmem[NM_READY] = 0.0
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        block = self._xblock
+        block, mem = self._xblock, self._nmem
+        if mem is not None:
+            mem[NM_READY] = 0.0             # current again only if this step succeeds
         if block is not None and block[self._x_pending]:    # inputs the host set since the last step
             unpack, offset, names = self._x_in
             self.__dict__.update(zip(names, unpack(block, offset)))
@@ -439,6 +477,9 @@ class HydroSlave(_RuntimeSlave):
                 pack, offset = self._x_out
                 pack(block, offset, *outputs)
                 block[self._x_fresh] = 1.0
+                if mem is not None and self.native_prime(mem, self._nbody, step_size):
+                    mem[NM_TIME] = self.fmu_time
+                    mem[NM_READY] = 1.0
         except FMUInputError:
             if FMI_VERSION == 3:        # pythonfmu3 returns the step's status: fmi3Error, guarded or not
                 return Fmi3StepResult(status=Status.error)
@@ -508,8 +549,54 @@ class HydroSlave(_RuntimeSlave):
         if max(id(_direct_step), id(self)) < 2 ** 53:          # exact in a double
             block[n + XW_STEP_FN] = float(id(self._direct_fn))
             block[n + XW_SELF] = float(id(self))
+        self._native_link(block, n)
         block[n + XW_ACK] = float(n)
         self._xblock = block
+
+    def _native_link(self, block, n: int) -> None:
+        """Hand the guard this instance's native step (``NATIVE``, if the package's kernels have it and
+        ``HYDROSERVO_NATIVE_STEP`` is not 0): its function, a new memory (gather and scatter maps by value
+        reference, then the body) and :func:`_native_pull`.  The memory is not current (``NM_READY`` 0)
+        until the adapter's own first step."""
+        self._nmem = None
+        if not self.NATIVE or os.environ.get("HYDROSERVO_NATIVE_STEP", "") == "0":
+            return
+        from .kernels import library
+
+        lib = library()
+        fn = getattr(lib, f"hs_native_{self.NATIVE}", None) if lib is not None else None
+        if fn is None:
+            return
+        maps = _NATIVE_MAPS.get(type(self))
+        if maps is None or maps[0] is not self.vars:
+            vr = {name: i for i, name in enumerate(self._names())}
+            gather = [float(vr[name]) for name in self.NATIVE_GATHER]
+            scatter = [float(vr[name]) for name in self.NATIVE_SCATTER]
+            maps = _NATIVE_MAPS[type(self)] = (self.vars, gather, scatter)
+        _, gather, scatter = maps
+        g0 = NM_HEADER
+        s0 = g0 + len(gather)
+        b0 = s0 + len(scatter)
+        mem = (ctypes.c_double * (b0 + self.NATIVE_BODY))()
+        mem[NM_GATHER], mem[NM_SCATTER], mem[NM_BODY] = float(g0), float(s0), float(b0)
+        mem[g0:s0] = gather
+        mem[s0:b0] = scatter
+        addresses = (ctypes.cast(fn, ctypes.c_void_p).value or 0, ctypes.addressof(mem), id(_native_pull))
+        if max(addresses) >= 2 ** 53:                                  # not exact in a double
+            return
+        names = tuple(v.name for v in self.OUTPUTS)
+        self._x_out_names = (struct.Struct(f"={len(names)}d").unpack_from, self._x_out[1], names)
+        self._nmem, self._nbody = mem, b0
+        self._native_pull_fn = _native_pull     # kept by the instance, as the direct step's function
+        block[n + XW_NATIVE_FN], block[n + XW_NATIVE_MEM], block[n + XW_PULL_FN] = (float(a) for a in addresses)
+
+    def native_prime(self, mem, body: int, h: float) -> bool:
+        """After the adapter's own step of ``h``: write the native step's constants and state into ``mem``
+        from ``body`` on; True if the native step can take the next step from them."""
+        return False
+
+    def native_take(self, mem, body: int) -> None:
+        """After native steps: take the state they left in ``mem`` (from ``body`` on) into the adapter."""
 
     def _link_layout(self, n: int):
         """Where the inputs and outputs lie in an exchange block of ``n`` values, or None if they do not lie
@@ -553,6 +640,8 @@ class HydroSlave(_RuntimeSlave):
         the physics memory.  A state of another FMU (or another build with other variables) is refused with
         an error message, not half-applied (and never an exception through pythonfmu, which would make the
         call fatal)."""
+        if self._nmem is not None:          # the next step is the adapter's own: it writes the native memory
+            self._nmem[NM_READY] = 0.0
         try:
             by_name = {v.name: v for v in self.vars.values()}
             if not isinstance(state, dict) or not set(by_name) <= set(state) or "__internal__" not in state:

@@ -18,6 +18,12 @@ _PORT_FIELDS = {s: operator.attrgetter(*_LINEAR[s], _EDGES[s][0], _EDGES[s][1], 
                                        "p_tr", "orifice") for s in _LINEAR}
 
 
+def port_field_names(suffix: str) -> tuple[str, ...]:
+    """The names of the inputs :func:`port_fields` reads for chamber port ``suffix``, in its order."""
+    ks, dks, kt, dkt = _EDGES[suffix]
+    return (*_LINEAR[suffix], ks, dks, "pS", kt, dkt, "pT", "p_tr", "orifice")
+
+
 def publish_orifice(slave, port: FlowPort, suffix: str = "", shared: bool = True) -> None:
     """Set the orifice-form outputs of ``slave`` from ``port``."""
     ks, dks, kt, dkt = _EDGES[suffix]

@@ -150,6 +150,7 @@ static int flush_log(GuardBase *b) {
 
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
+    if (!native_pull(&g->b, fn)) { g->b.busy = 1; finish(&g->b, HS_ERROR, fn); return 0; }   /* after native steps */
     double v[N_VARS];
     size_t n = pending_inputs(&g->b, v, keep_fresh), m;
     return n == 0 || FORWARDED(&g->b, fn, p_fmi2SetReal(g->inner, input_vrs(&m), n, v)) <= HS_WARNING;
@@ -343,6 +344,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     G->b.inputs_known = 0;
     G->b.linked = 0;                /* inputs set into the block die with the old Python object */
     G->b.direct_fn = G->b.direct_self = NULL;   /* and so does the direct step's: a failed reset must not step it */
+    native_forget(&G->b);                       /* and the native step's memory, the adapter's */
     fmi2Status s = FINISH("fmi2Reset", p_fmi2Reset(G->inner));
     if (s <= fmi2Warning) link_block(G);
     return s;

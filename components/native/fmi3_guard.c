@@ -140,6 +140,7 @@ static int flush_log(GuardBase *b) {
 
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
+    if (!native_pull(&g->b, fn)) { g->b.busy = 1; finish(&g->b, HS_ERROR, fn); return 0; }   /* after native steps */
     double v[N_VARS];
     size_t n = pending_inputs(&g->b, v, keep_fresh), m;
     return n == 0 || FORWARDED(&g->b, fn, p_fmi3SetFloat64(g->inner, input_vrs(&m), n, v, n)) <= HS_WARNING;
@@ -354,6 +355,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     G->b.inputs_known = 0;
     G->b.linked = 0;                /* inputs set into the block die with the old Python object */
     G->b.direct_fn = G->b.direct_self = NULL;   /* and so does the direct step's: a failed reset must not step it */
+    native_forget(&G->b);                       /* and the native step's memory, the adapter's */
     fmi3Status s = FINISH("fmi3Reset", p_fmi3Reset(G->inner));
     if (s <= fmi3Warning) link_block(G);
     return s;

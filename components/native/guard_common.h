@@ -89,7 +89,8 @@ static const char *const VAR_UNITS[] = HS_VAR_UNITS;
 /* ---- what both guards' instance records start with ------------------------------------------------- */
 /* the exchange block's control words after its values: inputs written that the adapter has not taken, the
    outputs of the adapter's last step are in the block, the adapter's acknowledgement of the link call */
-enum { XW_PENDING = 0, XW_FRESH = 1, XW_ACK = 2, XW_STEP_FN = 3, XW_SELF = 4, XW_WORDS = 5 };
+enum { XW_PENDING = 0, XW_FRESH = 1, XW_ACK = 2, XW_STEP_FN = 3, XW_SELF = 4, XW_NATIVE_FN = 5, XW_NATIVE_MEM = 6,
+       XW_PULL_FN = 7, XW_WORDS = 8 };
 typedef struct GuardBase {
     int state;            /* one ST_ bit */
     int busy;             /* inside a call into pythonfmu(3) or the host's logger: a nested call is refused */
@@ -108,8 +109,22 @@ typedef struct GuardBase {
     void *direct_fn, *direct_self;
     int direct_used;
     double last_time;
+    /* the native step (see "the native step" below): the adapter's compiled step and its memory (owned by the
+       adapter), the Python function that brings the adapter up to date after native steps, and whether it must */
+    int (*native_fn)(double *mem, double *block, double t, double h);
+    double *native_mem;
+    void *pull_fn;
+    int py_stale;
     double value[N_VARS + XW_WORDS];
 } GuardBase;
+
+/* the native step's objects belong to the adapter's Python object: forgotten with it (a reset, a fatal error) */
+static void native_forget(GuardBase *b) {
+    b->native_fn = NULL;
+    b->native_mem = NULL;
+    b->pull_fn = NULL;
+    b->py_stale = 0;
+}
 
 static void sayf(GuardBase *b, int status, const char *fmt, const char *a, const char *c) {
     char msg[512];
@@ -137,7 +152,10 @@ static int finish(GuardBase *b, int s, const char *fn) {
     if (s == HS_FATAL || s == HS_ERROR || b->error_logged) {
         int was = b->state;
         b->state = (s == HS_FATAL || was == ST_BROKEN) ? ST_BROKEN : ST_FAILED;
-        if (b->state == ST_BROKEN) b->direct_fn = b->direct_self = NULL;   /* pythonfmu released the object */
+        if (b->state == ST_BROKEN) {            /* pythonfmu released the object */
+            b->direct_fn = b->direct_self = NULL;
+            native_forget(b);
+        }
         if (was != ST_FAILED && was != ST_BROKEN)
             sayf(b, HS_ERROR, b->state == ST_BROKEN ? "%s failed fatally; this instance is stopped (free it or reset it)"
                                                    : "%s failed; this instance is stopped (free it, reset it or restore a state)",
@@ -485,6 +503,7 @@ static void base_attach(GuardBase *b, int loggingOn, void (*say)(GuardBase *, in
     b->direct_fn = b->direct_self = NULL;
     b->direct_used = 0;
     b->last_time = 0.0;
+    native_forget(b);
 }
 
 /* ---- the inputs: finite-value check at each step, no Python work for a value that did not change ----- */
@@ -546,6 +565,7 @@ static int link_values(GuardBase *b, double v[2]) {
     uintptr_t a = (uintptr_t)b->value;
     b->linked = 0;
     b->direct_fn = b->direct_self = NULL;
+    native_forget(b);
     for (int w = 0; w < XW_WORDS; w++) b->value[N_VARS + w] = 0.0;
     if (!exchange_enabled() || (uint64_t)a >= ((uint64_t)1 << 53)) return 0;
     v[0] = (double)a;
@@ -611,11 +631,58 @@ static int direct_step(GuardBase *b, double t, double h) {
     return code;
 }
 
+/* ---- the native step: a step that never enters Python ---------------------------------------------- */
+/* An adapter whose step has a compiled form (components/native/kernels.c, "the native steps": the cylinder,
+   the proportional valve, the translational load, the signal source) hands over with the link its address
+   and memory (XW_NATIVE_FN, XW_NATIVE_MEM), plus the Python function that brings the adapter up to date
+   (XW_PULL_FN, components/adapters/base.py: ``_native_pull``).  A step in step mode then calls the native
+   step on the exchange block, without the GIL and without Python, when the adapter's last own step left the
+   memory current (its NM_READY word); if it declines the step (see kernels.c), the adapter is brought up to
+   date and takes the step in Python.  The adapter's Python attributes (its outputs, its state, its clock) lag
+   behind the native steps (``py_stale``) until the next call into Python: every such call is preceded by
+   ``native_pull`` (the guards' ``sync``, and the direct step).  HYDROSERVO_NATIVE_STEP=0 turns it off. */
+enum { NM_READY = 0 };   /* kernels.c: the memory's first word */
+static int native_enabled(void) {
+    const char *env = getenv("HYDROSERVO_NATIVE_STEP");
+    return !(env && env[0] == '0');
+}
+
+/* the adapter brought up to date after native steps (none: nothing to do); 0 if that failed (said; the
+   native step is then off for this instance) */
+static int native_pull(GuardBase *b, const char *fn) {
+    if (!b->py_stale) return 1;
+    b->py_stale = 0;
+    int was = b->busy;
+    b->busy = 1;
+    int gil = hs_gil_ensure();
+    long v = -1;
+    HsPy r = hs_call((HsPy)b->pull_fn, (HsPy)b->direct_self, (HsPy)NULL);
+    if (r) {
+        v = hs_as_long(r);
+        hs_decref(r);
+    }
+    if (v != 0) hs_err_clear();
+    hs_gil_release(gil);
+    b->busy = was;
+    if (v == 0) return 1;
+    native_forget(b);
+    sayf(b, HS_ERROR, "%s: the FMU's Python state could not be brought up to date after its compiled steps", fn, NULL);
+    return 0;
+}
+
 /* a direct step of a linked instance (``b->direct_fn`` set, the caller's checks done): the step's status for
    ``finish`` (``fn`` names the call).  ``flush`` has pythonfmu(3) deliver the log messages the step left (a
    zero-length get) and returns its status: a Fatal there means pythonfmu(3) released the instance. */
 static int direct_run(GuardBase *b, double t, double h, int (*flush)(GuardBase *), const char *fn) {
     b->busy = 1;
+    if (b->native_fn && b->native_mem[NM_READY] == 1.0 && b->native_fn(b->native_mem, b->value, t, h) == 0) {
+        b->value[N_VARS + XW_FRESH] = 1.0;  /* the native step wrote the outputs into the block */
+        b->py_stale = 1;
+        b->last_time = t + h;
+        b->direct_used = 1;
+        return HS_OK;
+    }
+    if (!native_pull(b, fn)) { b->direct_used = 1; return HS_ERROR; }   /* declined: Python takes the step */
     int code = direct_step(b, t, h);
     int flushed = HS_OK;
     if (code < 0) sayf(b, HS_ERROR, "%s: the call of the step into Python failed", fn, NULL);
@@ -636,6 +703,13 @@ static void link_took(GuardBase *b) {
     if (b->linked && fn > 0.0 && self > 0.0 && direct_enabled()) {
         b->direct_fn = (void *)(uintptr_t)fn;
         b->direct_self = (void *)(uintptr_t)self;
+        double nfn = b->value[N_VARS + XW_NATIVE_FN], mem = b->value[N_VARS + XW_NATIVE_MEM];
+        double pull = b->value[N_VARS + XW_PULL_FN];
+        if (nfn > 0.0 && mem > 0.0 && pull > 0.0 && native_enabled()) {
+            b->native_fn = (int (*)(double *, double *, double, double))(uintptr_t)nfn;
+            b->native_mem = (double *)(uintptr_t)mem;
+            b->pull_fn = (void *)(uintptr_t)pull;
+        }
     }
 }
 

@@ -14,6 +14,7 @@
  * hs_pressure_valve_step -- components/pressure_valve.py, the spool's exact step and the metering edges.
  */
 #include <math.h>
+#include <string.h>
 
 /* the motor's constants, as GearMotor.__init__ binds them (components/adapters/kernels.py packs them) */
 enum { M_DM, M_KP, M_KC, M_JM, M_B0, M_B1, M_B2, M_TC, M_WS, M_C0, M_C1, M_N, M_PR, M_HMAX, M_RK4_LIMIT,
@@ -654,3 +655,149 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
     return 0;
 }
 
+/*
+ * The native steps: an FMU's whole step in C, called by the guard (components/native/guard_common.h, "the
+ * native step") on the exchange block without entering Python.  Each is the adapter's step with its kernel
+ * (the adapters in components/adapters: advance, and HydroSlave.do_step around it), the same floats to the bit
+ * (tests/fmu/native_test.py runs every FMU with and without them).  ``mem`` is kept by the adapter
+ * (components/adapters/base.py, "native"): a header, then where each input is read in the block (``gather``:
+ * value references), where each output goes (``scatter``), then the ``body``: the kernel's constants and the
+ * step's state, written by the adapter after each of its own steps (``NM_READY`` = 1: the body is current).
+ * A native step returns 0 when it took the step (outputs in the block, state in the body, ``NM_TIME`` the
+ * step's end) and 1 when it declines it, with nothing changed: a step size that is not positive and finite,
+ * a valve step of a size it has no discretisation of, a value the adapter would refuse, a kernel that
+ * declines, an output that is not finite.  The guard then has Python take the step, which says why.
+ */
+enum { NM_READY, NM_TIME, NM_SPARE, NM_GATHER, NM_SCATTER, NM_BODY, NM_HEADER = 8 };
+
+#define NATIVE_BEGIN                                                                                   \
+    if (!(h > 0.0 && h < INFINITY)) return 1;                                                          \
+    const double *gather = mem + (long)mem[NM_GATHER], *scatter = mem + (long)mem[NM_SCATTER];         \
+    double *body = mem + (long)mem[NM_BODY];                                                           \
+    (void)gather; (void)scatter; (void)body;
+#define IN(k) block[(long)gather[k]]
+#define OUT(k) block[(long)scatter[k]]
+
+/* components/interfaces.py, evaluation_offset: min(max(t_q - t, 0.0), h) with Python's min and max */
+static double evaluation_offset(double t_q, double t, double h) {
+    double d = t_q - t;
+    double m = 0.0 > d ? 0.0 : d;
+    return h < m ? h : m;
+}
+
+static int all_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++) if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* Cylinder: gather t_Q, t_F, then port A and port B (FlowPort's fields without tau_lin), then the load port's
+   fields without tau; scatter CylinderKernel.NAMES; body the constants (C_COUNT), then the state (4) */
+enum { NCYL_TQ, NCYL_TF, NCYL_PORTS, NCYL_GATHER = NCYL_PORTS + 2 * P_COUNT + L_TAU };
+int hs_native_cylinder(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double in[CI_COUNT], out[CO_COUNT];
+    in[CI_H] = h;
+    in[CI_TAU] = evaluation_offset(IN(NCYL_TQ), t, h);
+    for (int i = 0; i < 4; i++) in[CI_X + i] = body[C_COUNT + i];
+    for (int k = 0; k < 2 * P_COUNT + L_TAU; k++) in[CI_A + k] = IN(NCYL_PORTS + k);
+    in[CI_LOAD + L_TAU] = evaluation_offset(IN(NCYL_TF), t, h);
+    if (in[CI_LOAD + L_M] < 0.0) return 1;              /* refused by the adapter, with its message */
+    if (hs_cylinder_step(body, in, out) != 0) return 1;
+    for (int i = 0; i < CO_N - CO_PA; i++) OUT(i) = out[CO_PA + i];
+    for (int i = 0; i < 4; i++) body[C_COUNT + i] = out[CO_X + i];
+    mem[NM_TIME] = t + h;
+    return 0;
+}
+
+/* ProportionalValve: gather v_i, p_A, p_B, dpA_dt, dpB_dt, dvi_dt; scatter PressureValveKernel.NAMES, then
+   t_Q; body the constants (W_COUNT), the spool (2), then NVALVE_SLOTS discretisations, each its step size
+   and its 8 values: a master's step sizes may differ in their last bits (t_(k+1) - t_k), and the Python
+   form keeps one discretisation per step size too */
+enum { NVALVE_SPOOL = W_COUNT, NVALVE_SLOT0 = W_COUNT + 2, NVALVE_SLOTS = 4, NVALVE_SLOT = 9 };
+int hs_native_pressure_valve(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    const double *disc = NULL;
+    for (int k = 0; k < NVALVE_SLOTS && disc == NULL; k++) {
+        const double *slot = body + NVALVE_SLOT0 + k * NVALVE_SLOT;
+        if (memcmp(slot, &h, sizeof(double)) == 0) disc = slot + 1;
+    }
+    if (disc == NULL) return 1;                 /* a step size without its discretisation yet */
+    double in[WI_COUNT], out[WO_COUNT];
+    for (int i = 0; i < 8; i++) in[WI_P11 + i] = disc[i];
+    in[WI_XS] = body[NVALVE_SPOOL];
+    in[WI_VS] = body[NVALVE_SPOOL + 1];
+    for (int k = 0; k < 6; k++) in[WI_VI + k] = IN(k);
+    hs_pressure_valve_step(body, in, out);
+    double t_q = t + h;
+    if (!all_finite(out, WO_COUNT) || !isfinite(t_q)) return 1;
+    for (int i = 0; i < WO_COUNT; i++) OUT(i) = out[i];
+    OUT(WO_COUNT) = t_q;
+    body[NVALVE_SPOOL] = out[WO_XS];
+    body[NVALVE_SPOOL + 1] = out[WO_VS];
+    mem[NM_TIME] = t_q;
+    return 0;
+}
+
+/* TranslationalLoad (components/loads.py, TranslationalLoad.port with ahead = h): gather y, v, F_ext,
+   dFext_dt; scatter F_load, k_load, b_load, m_load, y_lin, v_lin, dF_dt, t_F; body k, b, m, y0 */
+int hs_native_translational_load(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double y = IN(0), v = IN(1), f_ext = IN(2), df_ext_dt = IN(3);
+    double k = body[0], b = body[1], m = body[2], y0 = body[3];
+    double o[8];
+    o[0] = k * (y - y0) + b * v + (f_ext + df_ext_dt * h);
+    o[1] = k; o[2] = b; o[3] = m; o[4] = y; o[5] = v; o[6] = df_ext_dt; o[7] = t + h;
+    if (!all_finite(o, 8)) return 1;
+    for (int i = 0; i < 8; i++) OUT(i) = o[i];
+    mem[NM_TIME] = t + h;
+    return 0;
+}
+
+/* SignalSource (components/sources.py, signal and signal_rate at the step's end): scatter y, dy_dt; body
+   the kind, then value, initial, final, time, start, stop, rate, amplitude, frequency, offset, phase and
+   2 pi frequency (as the Python form computes it) */
+enum { SK_KIND, SK_VALUE, SK_INITIAL, SK_FINAL, SK_TIME, SK_START, SK_STOP, SK_RATE, SK_AMP, SK_FREQ, SK_OFFSET,
+       SK_PHASE, SK_W, SK_COUNT };
+#define SOURCE_TOLERANCE 1e-9   /* components/sources.py: TIME_TOLERANCE */
+static int source_values(const double *p, double t, double *y, double *dy) {
+    double tol = SOURCE_TOLERANCE;
+    switch ((int)p[SK_KIND]) {
+    case 0:
+        *y = p[SK_VALUE]; *dy = 0.0; return 0;
+    case 1:
+        *y = t >= p[SK_TIME] - tol ? p[SK_FINAL] : p[SK_INITIAL]; *dy = 0.0; return 0;
+    case 2: {
+        double start = p[SK_START], stop = p[SK_STOP];
+        double a = start > t ? start : t;          /* max(t, start) */
+        double b = stop < a ? stop : a;            /* min(..., stop) */
+        *y = p[SK_INITIAL] + p[SK_RATE] * (b - start);
+        *dy = start - tol <= t && t < stop - tol ? p[SK_RATE] : 0.0;
+        return 0;
+    }
+    case 3: {
+        double amp = p[SK_AMP], w = p[SK_W], start = p[SK_START], phase = p[SK_PHASE];
+        *y = t < start - tol ? p[SK_OFFSET] : p[SK_OFFSET] + amp * sin(w * (t - start) + phase);
+        *dy = t < start - tol ? 0.0 : amp * w * cos(w * (t - start) + phase);
+        return 0;
+    }
+    case 4: {
+        double amp = p[SK_AMP], t0 = p[SK_TIME];
+        if (p[SK_FREQ] == 0.0) { *y = t >= t0 - tol ? amp : 0.0; *dy = 0.0; return 0; }
+        double w = p[SK_W];
+        *y = t >= t0 - tol ? amp * sin(w * (t - t0)) : 0.0;
+        *dy = t < t0 - tol ? 0.0 : amp * w * cos(w * (t - t0) + 0.0);
+        return 0;
+    }
+    default:
+        return 1;
+    }
+}
+int hs_native_signal_source(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double te = t + h, y, dy;
+    if (source_values(body, te, &y, &dy) != 0 || !isfinite(y) || !isfinite(dy)) return 1;
+    OUT(0) = y;
+    OUT(1) = dy;
+    mem[NM_TIME] = te;
+    return 0;
+}

@@ -181,7 +181,9 @@ def test_the_adapter_side_of_the_block_matches_the_guard_and_takes_and_writes_va
     words = dict(re.findall(r"(XW_\w+) = (\d+)", header))
     assert {k: int(v) for k, v in words.items()} == dict(XW_PENDING=base.XW_PENDING, XW_FRESH=base.XW_FRESH,
                                                          XW_ACK=base.XW_ACK, XW_STEP_FN=base.XW_STEP_FN,
-                                                         XW_SELF=base.XW_SELF, XW_WORDS=base.XW_WORDS)
+                                                         XW_SELF=base.XW_SELF, XW_NATIVE_FN=base.XW_NATIVE_FN,
+                                                         XW_NATIVE_MEM=base.XW_NATIVE_MEM, XW_PULL_FN=base.XW_PULL_FN,
+                                                         XW_WORDS=base.XW_WORDS)
     assert int(re.search(r"#define HS_DIRECT_FLUSH (\d+)", header).group(1)) == base.DIRECT_FLUSH
     s = RotationalLoad(instance_name="x", resources=None)
     s.guarded = True                         # as inside a guarded FMU (the source tree has no guard)
