@@ -4,12 +4,15 @@ import operator
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
 from .kernels import GearMotorKernel, kernel_of
-from .ports import chamber_port, port_fields
+from .ports import chamber_port, port_field_names, port_fields
 from ..gear_motor import SPECS, GearMotor as Physics
 from ..interfaces import RotationalLoadPort, evaluation_offset
 
 #: the rotational load port's inputs, in RotationalLoadPort's field order
-_LOAD_FIELDS = operator.attrgetter("T_L", "b_load", "J_load", "omega_lin")
+_LOAD_NAMES = ("T_L", "b_load", "J_load", "omega_lin")
+_LOAD_FIELDS = operator.attrgetter(*_LOAD_NAMES)
+#: the length of GearMotorKernel's constants (kernels.c: M_COUNT), followed in the native body by the state
+_CONSTANTS = 16
 
 
 class GearMotor(Fmi2Slave):
@@ -20,6 +23,11 @@ class GearMotor(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_gear_motor): the step below with the kernel, on the exchange block
+    NATIVE = "gear_motor"
+    NATIVE_GATHER = ("t_Q", *port_field_names("A"), *port_field_names("B"), *_LOAD_NAMES)
+    NATIVE_SCATTER = ("omega", "p_A", "p_B", "p_L", "theta", "torque", "dpA_dt", "dpB_dt")
+    NATIVE_BODY = _CONSTANTS + 4
 
     def build(self, params):
         self.physics = Physics(params)
@@ -57,6 +65,16 @@ class GearMotor(Fmi2Slave):
         f = self.physics.derivative_function(*ports)
         self.x = self.physics.step(self.x, h, *ports, f=f)
         self._publish(f, h)
+
+    def native_prime(self, mem, body, h):
+        kernel = self.__dict__.get("_kernel")
+        if not kernel or kernel.physics is not self.physics:
+            return False
+        mem[body:body + _CONSTANTS + 4] = [*kernel.constants, *(float(c) for c in self.x)]
+        return True
+
+    def native_take(self, mem, body):
+        self.x = mem[body + _CONSTANTS:body + _CONSTANTS + 4]
 
     def internal_state(self):
         return list(self.x)

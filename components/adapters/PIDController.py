@@ -12,6 +12,9 @@ class PIDController(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_sampled_hold): a step between samples holds the outputs
+    NATIVE = "sampled_hold"
+    NATIVE_BODY = 4
 
     def build(self, params):
         self.physics = PID(params)
@@ -27,3 +30,6 @@ class PIDController(Fmi2Slave):
 
     def restore_internal(self, state):
         self.restore_sampled(state)
+
+    def native_prime(self, mem, body, h):
+        return self.prime_sampled(mem, body)

@@ -12,6 +12,11 @@ class RotationalLoad(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_rotational_load): advance below, on the exchange block
+    NATIVE = "rotational_load"
+    NATIVE_GATHER = ("omega", "T_ext")
+    NATIVE_SCATTER = ("T_L", "b_load", "J_load", "omega_lin")
+    NATIVE_BODY = 6
 
     def build(self, params):
         self.physics = Physics(params)
@@ -23,3 +28,8 @@ class RotationalLoad(Fmi2Slave):
 
     def advance(self, t, h):
         self._publish(t + h)
+
+    def native_prime(self, mem, body, h):
+        p = self.physics
+        mem[body:body + 6] = [p._step_torque, p._base_torque, p._on, p._off, p.b, p.j]
+        return True

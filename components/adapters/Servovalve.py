@@ -1,7 +1,7 @@
 """FMU adapter: servovalve (Kim & Chang 1992) -- physics in components.servovalve."""
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from .kernels import ServovalveKernel, kernel_of
+from .kernels import VALVE_PORT_NAMES, ServovalveKernel, kernel_of
 from .ports import publish_orifice
 from ..servovalve import SPECS, Servovalve as Physics
 
@@ -14,6 +14,11 @@ class Servovalve(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_servovalve): the kernel's step below, on the exchange block
+    NATIVE = "servovalve"
+    NATIVE_GATHER = ("u", "du_dt", "p_A", "p_B")
+    NATIVE_SCATTER = ("x_v", *VALVE_PORT_NAMES, "t_Q")
+    NATIVE_BODY = 7 + 1
 
     def build(self, params):
         self.physics = Physics(params)
@@ -38,6 +43,16 @@ class Servovalve(Fmi2Slave):
             return
         self.spool = self.physics.spool_step(self.spool, self.u, h, self.du_dt)
         self._publish(t + h)
+
+    def native_prime(self, mem, body, h):
+        kernel = self.__dict__.get("_kernel")
+        if not kernel or kernel.physics is not self.physics:
+            return False
+        mem[body:body + 8] = [*kernel.constants, self.spool]
+        return True
+
+    def native_take(self, mem, body):
+        self.spool = mem[body + 7]
 
     def internal_state(self):
         return [self.spool]

@@ -13,6 +13,9 @@ class StateFeedbackController(Fmi2Slave):
     DEFAULTS = SPEC.defaults
     INPUTS = SPEC.inputs
     OUTPUTS = SPEC.outputs
+    # the native step (kernels.c: hs_native_sampled_hold): a step between samples holds the outputs
+    NATIVE = "sampled_hold"
+    NATIVE_BODY = 4
 
     #: the defaults, made once (a ParameterSet of 30 checked values was 2 % of a short run, asked for at every
     #: instantiation and reset and by the scenario's derived columns)
@@ -46,3 +49,6 @@ class StateFeedbackController(Fmi2Slave):
 
     def restore_internal(self, state):
         self.restore_sampled(state)
+
+    def native_prime(self, mem, body, h):
+        return self.prime_sampled(mem, body)

@@ -340,6 +340,17 @@ class HydroSlave(_RuntimeSlave):
         return [c.t0, c.k, self.physics.u, list(self.physics.state),
                 None if before is None else [list(before[0]), before[1]]]
 
+    def prime_sampled(self, mem, body: int) -> bool:
+        """:meth:`native_prime` of a sampled controller (kernels.c: ``hs_native_sampled_hold``): its clock, once
+        the first step has retaken the provisional sample of the initialisation."""
+        from ..controllers import TIME_TOLERANCE
+
+        if self.physics.before_first is not None:
+            return False
+        c = self.physics.clock
+        mem[body:body + 4] = [c.t0, float(c.k), c.ts, TIME_TOLERANCE]
+        return True
+
     def restore_sampled(self, state: list) -> None:
         t0, k, u, st, before = state
         c = self.physics.clock

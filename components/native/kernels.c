@@ -674,7 +674,7 @@ enum { NM_READY, NM_TIME, NM_SPARE, NM_GATHER, NM_SCATTER, NM_BODY, NM_HEADER = 
     if (!(h > 0.0 && h < INFINITY)) return 1;                                                          \
     const double *gather = mem + (long)mem[NM_GATHER], *scatter = mem + (long)mem[NM_SCATTER];         \
     double *body = mem + (long)mem[NM_BODY];                                                           \
-    (void)gather; (void)scatter; (void)body;
+    (void)gather; (void)scatter; (void)body; (void)block;
 #define IN(k) block[(long)gather[k]]
 #define OUT(k) block[(long)scatter[k]]
 
@@ -799,5 +799,76 @@ int hs_native_signal_source(double *mem, double *block, double t, double h) {
     OUT(0) = y;
     OUT(1) = dy;
     mem[NM_TIME] = te;
+    return 0;
+}
+
+/* GearMotor (components/adapters/GearMotor.py, advance and _outputs): gather t_Q, port A, port B (FlowPort's
+   fields without tau_lin), then T_L, b_load, J_load, omega_lin; scatter omega, p_A, p_B, p_L, theta, torque,
+   dpA_dt, dpB_dt; body the constants (M_COUNT), then the state (4: omega, p_A, p_B, theta) */
+enum { NMOT_TQ, NMOT_PORTS, NMOT_GATHER = NMOT_PORTS + 2 * P_COUNT + 4 };
+int hs_native_gear_motor(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double in[I_COUNT], out[O_COUNT], o[8];
+    in[I_H] = h;
+    in[I_TAU] = evaluation_offset(IN(NMOT_TQ), t, h);
+    for (int i = 0; i < 4; i++) in[I_X + i] = body[M_COUNT + i];
+    for (int k = 0; k < 2 * P_COUNT + 4; k++) in[I_A + k] = IN(NMOT_PORTS + k);
+    if (in[I_LOAD + 2] < 0.0) return 1;                 /* J_load < 0: refused by the adapter, with its message */
+    if (hs_gear_motor_step(body, in, out) != 0) return 1;
+    o[0] = out[O_X]; o[1] = out[O_X + 1]; o[2] = out[O_X + 2];
+    o[3] = o[1] - o[2];
+    o[4] = out[O_X + 3];
+    o[5] = body[M_DM] * o[3];
+    o[6] = out[O_DPA]; o[7] = out[O_DPB];
+    if (!all_finite(o, 8)) return 1;
+    for (int i = 0; i < 8; i++) OUT(i) = o[i];
+    for (int i = 0; i < 4; i++) body[M_COUNT + i] = out[O_X + i];
+    mem[NM_TIME] = t + h;
+    return 0;
+}
+
+/* Servovalve (components/adapters/Servovalve.py, advance): gather u, du_dt, p_A, p_B; scatter
+   ServovalveKernel.NAMES without the spool, then t_Q; body the constants (V_COUNT), then the spool */
+int hs_native_servovalve(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double in[VI_COUNT], out[VO_COUNT];
+    in[VI_SPOOL] = body[V_COUNT];
+    in[VI_U] = IN(0); in[VI_DU_DT] = IN(1); in[VI_H] = h; in[VI_PA] = IN(2); in[VI_PB] = IN(3);
+    hs_servovalve_step(body, in, out);
+    double t_q = t + h;
+    if (!all_finite(out, VO_COUNT) || !isfinite(t_q)) return 1;
+    for (int i = VO_XV; i < VO_COUNT; i++) OUT(i - VO_XV) = out[i];
+    OUT(VO_COUNT - VO_XV) = t_q;
+    body[V_COUNT] = out[VO_SPOOL];
+    mem[NM_TIME] = t_q;
+    return 0;
+}
+
+/* RotationalLoad (components/loads.py, RotationalLoad.port at the step's end): gather omega, T_ext; scatter
+   T_L, b_load, J_load, omega_lin; body the step torque, the base torque, the switching instants (as the Python
+   form keeps them: TIME_TOLERANCE early), the damping and the inertia */
+int hs_native_rotational_load(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double te = t + h, omega = IN(0), t_ext = IN(1);
+    double profile = body[2] <= te && te < body[3] ? body[0] : body[1];
+    double o[4] = {profile + t_ext + body[4] * omega, body[4], body[5], omega};
+    if (!all_finite(o, 4)) return 1;
+    for (int i = 0; i < 4; i++) OUT(i) = o[i];
+    mem[NM_TIME] = te;
+    return 0;
+}
+
+/* A sampled controller between its samples (components/controllers.py, SampledController.advance with no
+   instant due in [t, t+h), SampleClock.is_due): the step holds every output, which the block holds already.
+   A step with an instant due is declined: Python takes the sample.  Body: the clock's t0, k and T_s, and
+   TIME_TOLERANCE; written by the adapter after each of its own steps (after its first, which retakes the
+   provisional sample of the initialisation). */
+int hs_native_sampled_hold(double *mem, double *block, double t, double h) {
+    NATIVE_BEGIN
+    double next = body[0] + body[1] * body[2];
+    double span = fabs(t) + h;
+    double tol = body[3] * (1.0 > span ? 1.0 : span);   /* TIME_TOLERANCE * max(1.0, |t| + h) */
+    if (next < t + h - tol) return 1;                   /* a sample is due */
+    mem[NM_TIME] = t + h;
     return 0;
 }

@@ -239,7 +239,8 @@ def test_the_adapter_side_of_the_direct_step():
 def test_the_direct_step_is_the_path_a_step_takes(edition, direct):
     """The comparison above would pass with the direct step never taken: here the FMU's own ``_direct_step``
     (in the package inside the FMU) is wrapped with a counter, the guard links it again at a reset, and ten
-    steps call it ten times -- or never with HYDROSERVO_DIRECT_STEP=0."""
+    steps call it ten times -- or never with HYDROSERVO_DIRECT_STEP=0 (the native step off: it would take all
+    steps but the first)."""
     import sys
 
     s, vr = _start(edition, "Servovalve", f"counted_{direct}", True, direct)
@@ -253,12 +254,14 @@ def test_the_direct_step_is_the_path_a_step_takes(edition, direct):
             m._direct_step = lambda slave, t, h, f=f: calls_seen.append(t) or f(slave, t, h)
         if not direct:
             os.environ["HYDROSERVO_DIRECT_STEP"] = "0"
+        os.environ["HYDROSERVO_NATIVE_STEP"] = "0"      # every step through Python (tests/fmu/native_test.py)
         try:
             s.reset()
             enter_initialization(s)
             s.exitInitializationMode()
         finally:
             os.environ.pop("HYDROSERVO_DIRECT_STEP", None)
+            os.environ.pop("HYDROSERVO_NATIVE_STEP", None)
             for m, f in originals.items():
                 m._direct_step = f
         for k in range(10):

@@ -90,7 +90,12 @@ def test_cylinder_fmu_equals_physics(fmu_dir):
     for n in range(20):
         s.doStep(n * 1e-4, 1e-4)
         x = phys.step(x, 1e-4, qa, qb, load)
-    assert s.getReal([vr["p_A"], vr["p_B"], vr["y"], vr["v"]]) == [float(c) for c in x]
+    # the FMU steps with the compiled kernel, whose balanced exponential is its own (scipy's expm in the Python
+    # form): equal to 1e-11 of each state's scale (the pressures' range, the stroke, 0.1 m/s; measured 1.3e-13),
+    # as tests/physics/kernels_test.py bounds one step
+    got = s.getReal([vr["p_A"], vr["p_B"], vr["y"], vr["v"]])
+    scales = (7e6, 7e6, phys.stroke, 0.1)
+    assert all(abs(g - float(w)) <= 1e-11 * sc for g, w, sc in zip(got, x, scales)), (got, list(x))
     s.terminate()
     s.freeInstance()
 

@@ -1,7 +1,7 @@
 """The native step (components/native/guard_common.h, "the native step"; components/native/kernels.c,
 ``hs_native_*``) against the adapters' own steps in Python.
 
-An FMU whose step has a compiled form (Cylinder, ProportionalValve, TranslationalLoad, SignalSource) steps in C on
+Every FMU has a compiled step (a sampled controller's between its samples) and steps in C on
 the guard's exchange block without entering Python, once its own first step has written the native memory; its
 Python attributes are brought up to date before any other call into Python.  Here two instances of each play
 the same seeded sequence (exchange_test's: input changes, steps, reads of outputs, inputs and parameters, FMU
@@ -22,7 +22,8 @@ from tests.fmu.exchange_test import STEP, _as_bits, _outputs, _play, _script
 from tests.fmu.fmu_inputs import INPUTS
 from tests.fmu.slaves import calls, enter_initialization, instantiate, open_slave
 
-NATIVE_FMUS = ["Cylinder", "ProportionalValve", "TranslationalLoad", "SignalSource"]
+NATIVE_FMUS = ["Cylinder", "ProportionalValve", "TranslationalLoad", "SignalSource", "GearMotor", "Servovalve",
+               "RotationalLoad", "PIDController", "StateFeedbackController"]
 
 
 def _start(edition, name, instance, native: bool, messages=None):
@@ -123,7 +124,7 @@ def test_the_native_step_is_the_path_a_step_takes(edition, name):
     """The comparisons above would pass with the native step never taken: of ten steps of one size only the
     first enters Python (it writes the native memory), and each new size once more for the valve (its
     discretisation is made in Python); with HYDROSERVO_NATIVE_STEP=0 every step does."""
-    same = [STEP] * 10
+    same = [STEP] * 10                  # 1 ms: within the controllers' first sample period
     assert _counted_python_steps(edition, name, True, same) == 1
     assert _counted_python_steps(edition, name, False, same) == 10
     two = [STEP, STEP / 2] * 5
@@ -276,8 +277,48 @@ def test_native_steps_then_a_pull_give_the_python_steps_floats(lib, monkeypatch,
         t += h
         got = struct.pack(f"{len(outs)}d", *(nat_block[r] for r in outs))
         assert got == struct.pack(f"{len(outs)}d", *(py_block[r] for r in outs)), f"step {step}"
-    assert taken == 59                          # every step after the first
+    # every step after the first, but a sampled controller's steps with a sample due (60 steps of 0.1 ms:
+    # the PID's 1 ms samples at 1..5 ms, the state feedback's 5 ms sample at 5 ms)
+    assert taken == {"PIDController": 54, "StateFeedbackController": 58}.get(name, 59)
     assert base._native_pull(nat) == 0
     assert nat.fmu_time == py.fmu_time
     assert [getattr(nat, v.name) for v in py.OUTPUTS] == [getattr(py, v.name) for v in py.OUTPUTS]
     assert nat.internal_state() == py.internal_state()
+
+
+# --- every shipped scenario, with and without the native step --------------------------------------------------
+_SCENARIO_SCRIPT = r"""
+import pickle, sys
+from pathlib import Path
+from scenarios.catalogue import resolve_scenario, scenario_names
+from scenarios.run import simulate
+out = {}
+for name in scenario_names():
+    resolved = resolve_scenario(name, {})
+    e = resolved.experiment
+    stop = min(e.stop_time, e.start_time + 400 * e.step_size)      # 400 plant steps of each
+    r = simulate(resolve_scenario(name, {"stop_time": stop}), Path(sys.argv[1]))
+    assert not r.error, (name, r.error)
+    out[name] = r.signals.tobytes()
+sys.stdout.buffer.write(pickle.dumps(out))
+"""
+
+
+def test_every_scenario_gives_the_same_floats_with_and_without_the_native_step(fmu_dir, tmp_path):
+    """Every scenario of the catalogue, 400 plant steps each, in a fresh process with the native step and in one
+    with ``HYDROSERVO_NATIVE_STEP=0``: every recorded value equal to the bit (the cylinder's exponential
+    included: both paths run the same kernel; the Python forms are compared in tests/physics/kernels_test.py)."""
+    import pickle
+    import subprocess
+
+    runs = {}
+    for native in ("1", "0"):
+        env = dict(os.environ, HYDROSERVO_NATIVE_STEP=native)
+        p = subprocess.run([sys.executable, "-c", _SCENARIO_SCRIPT, str(fmu_dir)], env=env, capture_output=True,
+                           timeout=600)
+        assert p.returncode == 0, p.stderr.decode()[-3000:]
+        runs[native] = p.stdout
+    on, off = (pickle.loads(runs[k]) for k in ("1", "0"))
+    assert on.keys() == off.keys() and len(on) >= 10
+    differ = [name for name in on if on[name] != off[name]]
+    assert not differ, differ
