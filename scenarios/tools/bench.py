@@ -11,7 +11,8 @@ For each reference scenario, in the same process:
   RK4 needs h*|lambda| < 2.78) at the largest stable step, stated;
 * ``ratio`` = cosim_s / monolithic_s and ``rtf`` = simulated s per wall s.
 
-Each timing is the best of ``repeat`` runs.  The whole bench (no names) then prints the fixed cost of a short
+Each timing is the best of ``repeat`` runs (the peers' runs, tens of ms each, the best of as many more as fit
+in a second, at most 20, for every host alike).  The whole bench (no names) then prints the fixed cost of a short
 run, the side-by-side run of the same exported .ssp in our master, libcosim and Ecos (optional imports:
 "not installed" when missing), and each target of issue 23 with its measured figure.
 """
@@ -344,10 +345,21 @@ def _ecos_time(ssp: Path, step_size: float, stop_time: float) -> float:
     return wall
 
 
+def _best_of(run, repeat: int, budget_s: float = 1.0, cap: int = 20) -> float:
+    """The least of ``run()``'s times over at least ``repeat`` runs, more while they took less than
+    ``budget_s`` in all (at most ``cap``): a run of 10-50 ms on a shared machine needs more than three samples for
+    its least to mean anything, and every host gets the same rule."""
+    times = []
+    while len(times) < repeat or (sum(times) < budget_s and len(times) < cap):
+        times.append(run())
+    return min(times)
+
+
 def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
     """Issue 23's side-by-side table: each scenario exported as one .ssp and stepped at the plant step by our
-    master, libcosim and Ecos in this process, best of ``repeat`` each; a peer that is not installed (an
-    optional import) prints "not installed", one that fails prints why in one line."""
+    master, libcosim and Ecos in this process, the best of ``repeat`` runs each or more (:func:`_best_of`); a
+    peer that is not installed (an optional import) prints "not installed", one that fails prints why in one
+    line."""
     import importlib.util
     import tempfile
 
@@ -359,7 +371,7 @@ def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
     for name, stop in PEER_RUNS.items():
         resolved = resolve_scenario(name, {"stop_time": stop})
         h = resolved.experiment.step_size
-        ours = min(_ours_on_export(resolved, fmu_dir) for _ in range(repeat))
+        ours = _best_of(lambda: _ours_on_export(resolved, fmu_dir), repeat)
         parts = [f"ours_s={ours:.3f}"]
         fastest = math.inf
         with tempfile.TemporaryDirectory() as tmp:
@@ -369,7 +381,7 @@ def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
                     parts.append(f"{peer}=not installed")
                     continue
                 try:
-                    t = min(fn(ssp, h, stop) for _ in range(repeat))
+                    t = _best_of(lambda: fn(ssp, h, stop), repeat)
                 except Exception as exc:            # a peer's own failure is reported, not fatal to the bench
                     parts.append(f"{peer}=failed ({type(exc).__name__}: {str(exc)[:120]})")
                     continue

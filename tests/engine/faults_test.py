@@ -199,7 +199,8 @@ def test_sigterm_to_the_process_group_mid_sweep_then_resume(fmu_dir, tmp_path, c
 def test_ctrl_c_during_run_keeps_the_rows_and_marks_the_meta(fmu_dir, tmp_path):
     """Ctrl-C to `run` (its process group) mid-run: exit 130 and one line, not an FMU failure; CSV, meta and PNG
     of the rows so far, the meta saying "interrupted"."""
-    proc = popen("run", "velocity_step", "--set", "stop_time=20", "--set", "step_size=1e-4", "--fmus", fmu_dir,
+    # 200 s of simulated time: several seconds of run even with every FMU step compiled (20 s took under one)
+    proc = popen("run", "velocity_step", "--set", "stop_time=200", "--set", "step_size=1e-4", "--fmus", fmu_dir,
                  "--out", tmp_path, "--quiet")
     deadline = time.time() + 60                      # until its FMUs' binaries are loaded (a loaded machine
     while time.time() < deadline and proc.poll() is None:     # can take seconds to import numpy)
@@ -214,7 +215,7 @@ def test_ctrl_c_during_run_keeps_the_rows_and_marks_the_meta(fmu_dir, tmp_path):
     line = one_line(err)
     assert "interrupted (Ctrl-C) at t = " in line and "failed" not in line, line
     meta = json.loads((tmp_path / "velocity_step.meta.json").read_text())
-    assert meta["status"] == "interrupted" and meta["error"] is None and 0 <= meta["interrupted_at"] < 20
+    assert meta["status"] == "interrupted" and meta["error"] is None and 0 <= meta["interrupted_at"] < 200
     assert_every_file_whole(tmp_path)
     rows = (tmp_path / "velocity_step.csv").read_text().splitlines()
     assert meta["interrupted_at"] - 0.01 <= float(rows[-1].split(",")[0]) <= meta["interrupted_at"]
@@ -222,7 +223,8 @@ def test_ctrl_c_during_run_keeps_the_rows_and_marks_the_meta(fmu_dir, tmp_path):
 
 def test_a_keyboard_interrupt_inside_an_fmu_is_an_interrupt(fmu_dir):
     """The Python API without a handler of its own: SIGINT at several moments of a run (inside the FMUs' Python
-    most of the time) always ends as RunInterrupted with the rows so far, never as a failed FMU call."""
+    or compiled step most of the time) always ends as RunInterrupted with the rows so far, never as a failed FMU
+    call.  50 s of simulated time: about a second of run with every FMU step compiled."""
     import threading
 
     from scenarios import run
@@ -233,7 +235,7 @@ def test_a_keyboard_interrupt_inside_an_fmu_is_an_interrupt(fmu_dir):
         timer = threading.Timer(0.2 + 0.07 * i, os.kill, (os.getpid(), signal.SIGINT))
         timer.start()
         try:
-            r = run("velocity_step", fmu_dir=fmu_dir, stop_time=5.0)
+            r = run("velocity_step", fmu_dir=fmu_dir, stop_time=50.0)
             outcomes.append(("finished", r.error))
         except RunInterrupted as exc:
             outcomes.append(("interrupted", exc.result.status))
