@@ -158,6 +158,11 @@ def test_the_exchange_block_reads_what_the_plain_calls_read(edition, name):
     finally:
         fast.freeInstance()
         plain.freeInstance()
+    assert_same_reads(got, want, name, edition)
+
+
+def assert_same_reads(got, want, name, edition) -> None:
+    """Two plays' reads equal to the bit, the first that differs named; enough output reads to mean something."""
     assert len(got) == len(want)
     got, want = _as_bits(got), _as_bits(want)
     for k, (g, w) in enumerate(zip(got, want)):

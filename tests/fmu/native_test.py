@@ -18,7 +18,7 @@ import zlib
 
 import pytest
 
-from tests.fmu.exchange_test import STEP, _as_bits, _outputs, _play, _script
+from tests.fmu.exchange_test import STEP, _as_bits, _outputs, _play, _script, assert_same_reads
 from tests.fmu.fmu_inputs import INPUTS
 from tests.fmu.slaves import calls, enter_initialization, instantiate, open_slave
 
@@ -58,11 +58,7 @@ def test_the_native_step_reads_what_the_python_step_reads(edition, name):
     finally:
         fast.freeInstance()
         plain.freeInstance()
-    assert len(got) == len(want)
-    got, want = _as_bits(got), _as_bits(want)
-    for k, (g, w) in enumerate(zip(got, want)):
-        assert g == w, f"{name} FMI {edition.fmi}.0: read {k} ({g[0]}) differs"
-    assert sum(kind == "out" for kind, _ in got) > 20
+    assert_same_reads(got, want, name, edition)
 
 
 def _steps_of_changing_size(s, vr, name):
