@@ -59,6 +59,10 @@ def default_parameters(**overrides: float) -> ParameterSet:
     return paper_parameters("cho2001", "pressure_valve", SPECS, **overrides)
 
 
+#: (m_s, b_s, k_s) -> {step size: the spool's discretisation} (:meth:`ProportionalPressureValve._discretisation`)
+_DISCRETISATIONS: dict[tuple[float, float, float], dict[float, tuple]] = {}
+
+
 class ProportionalPressureValve:
     """Physics of the proportional pressure control valve (no FMI here).
 
@@ -83,7 +87,9 @@ class ProportionalPressureValve:
         self.m_s, self.b_s, self.k_s = p.spool_mass, p.spool_damping, p.spring_stiffness
         self.k_f = p.solenoid_force_gain
         self.p_tr = p.transition_pressure
-        self._disc_cache: dict[float, tuple[tuple[float, ...], tuple[float, float]]] = {}
+        # shared by every valve of the same spool (the discretisation depends on m_s, b_s, k_s and h only): a
+        # valve built anew for each run of a study finds the step sizes of the runs before it
+        self._disc_cache = _DISCRETISATIONS.setdefault((self.m_s, self.b_s, self.k_s), {})
 
     # --- metering edges --------------------------------------------------
     def flows(self, x_s: float, p_a: float, p_b: float) -> ValveFlows:
@@ -147,6 +153,10 @@ class ProportionalPressureValve:
         """Whether the discretisation for step ``h`` is kept already (:meth:`_discretisation` then computes
         nothing, numpy included)."""
         return h in self._disc_cache
+
+    def discretised_steps(self) -> list[float]:
+        """The step sizes whose discretisations are kept (oldest first)."""
+        return list(self._disc_cache)
 
     def _discretisation(self, h: float):
         """Exact discretisation of the spool for step ``h`` with a driving force linear in time.

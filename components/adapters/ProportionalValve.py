@@ -5,9 +5,9 @@ from .kernels import PressureValveKernel, kernel_of
 from .ports import publish_orifice
 from ..pressure_valve import SPECS, ProportionalPressureValve
 
-#: the native body (kernels.c: hs_native_pressure_valve): the kernel's 7 constants and the spool, then
-#: discretisations of up to _SLOTS step sizes, each the step size and its 8 values
-_SLOT0, _SLOTS, _SLOT = 7 + 2, 4, 9
+#: the native body (kernels.c: hs_native_pressure_valve): the kernel's 7 constants, the spool and the slot of
+#: the last native step, then discretisations of up to _SLOTS step sizes, each the step size and its 8 values
+_SPOOL, _SLOT0, _SLOTS, _SLOT = 7, 7 + 3, 32, 9
 
 
 class ProportionalValve(Fmi2Slave):
@@ -64,21 +64,29 @@ class ProportionalValve(Fmi2Slave):
         kernel = self.__dict__.get("_kernel")
         if not kernel or kernel.physics is not self.physics or not self.physics.has_discretisation(h):
             return False
-        mem[body:body + _SLOT0] = [*kernel.constants, *self.spool]
-        slots = [mem[body + _SLOT0 + k * _SLOT] for k in range(_SLOTS)]
-        if h not in slots or kernel is not self.__dict__.get("_native_kernel"):
-            if kernel is not self.__dict__.get("_native_kernel"):       # a new physics: its own discretisations
-                self._native_kernel, self._native_next = kernel, 0
-                for k in range(_SLOTS):
-                    mem[body + _SLOT0 + k * _SLOT] = 0.0
-            phi, gamma0, gamma1 = self.physics._discretisation(h)
-            at = body + _SLOT0 + self._native_next * _SLOT
-            mem[at:at + _SLOT] = [h, *phi, *gamma0, *gamma1]
-            self._native_next = (self._native_next + 1) % _SLOTS
+        mem[body:body + _SLOT0 - 1] = [*kernel.constants, *self.spool]
+        if kernel is not self.__dict__.get("_native_kernel"):
+            # a new physics (an initialisation, a restored state): the slots get the step sizes it knows (those
+            # of this spool in this process: the runs before this one), this step's last
+            self._native_kernel, self._native_next = kernel, 0
+            for k in range(_SLOTS):
+                mem[body + _SLOT0 + k * _SLOT] = 0.0
+            known = [x for x in self.physics.discretised_steps() if x != h][-(_SLOTS - 1):]
+            for x in (*known, h):
+                self._native_slot(mem, body, x)
+        elif h not in [mem[body + _SLOT0 + k * _SLOT] for k in range(_SLOTS)]:
+            self._native_slot(mem, body, h)
         return True
 
+    def _native_slot(self, mem, body, h):
+        """The discretisation of ``h`` into the next native slot (the oldest is replaced)."""
+        phi, gamma0, gamma1 = self.physics._discretisation(h)
+        at = body + _SLOT0 + self._native_next * _SLOT
+        mem[at:at + _SLOT] = [h, *phi, *gamma0, *gamma1]
+        self._native_next = (self._native_next + 1) % _SLOTS
+
     def native_take(self, mem, body):
-        self.spool = (mem[body + _SLOT0 - 2], mem[body + _SLOT0 - 1])
+        self.spool = (mem[body + _SPOOL], mem[body + _SPOOL + 1])
 
     def internal_state(self):
         return list(self.spool)

@@ -710,16 +710,23 @@ int hs_native_cylinder(double *mem, double *block, double t, double h) {
 }
 
 /* ProportionalValve: gather v_i, p_A, p_B, dpA_dt, dpB_dt, dvi_dt; scatter PressureValveKernel.NAMES, then
-   t_Q; body the constants (W_COUNT), the spool (2), then NVALVE_SLOTS discretisations, each its step size
-   and its 8 values: a master's step sizes may differ in their last bits (t_(k+1) - t_k), and the Python
-   form keeps one discretisation per step size too */
-enum { NVALVE_SPOOL = W_COUNT, NVALVE_SLOT0 = W_COUNT + 2, NVALVE_SLOTS = 4, NVALVE_SLOT = 9 };
+   t_Q; body the constants (W_COUNT), the spool (2), the slot of the last step, then NVALVE_SLOTS
+   discretisations, each its step size and its 8 values.  A master's step sizes t_(k+1) - t_k differ in their
+   last bits: 14 distinct sizes in 4000 steps of 0.1 ms, 19 in 100000; the Python form keeps one discretisation
+   per size too, and makes each (a 4x4 exponential) in the adapter's own step when it is new. */
+enum { NVALVE_SPOOL = W_COUNT, NVALVE_LAST = W_COUNT + 2, NVALVE_SLOT0 = W_COUNT + 3, NVALVE_SLOTS = 32,
+       NVALVE_SLOT = 9 };
 int hs_native_pressure_valve(double *mem, double *block, double t, double h) {
     NATIVE_BEGIN
     const double *disc = NULL;
-    for (int k = 0; k < NVALVE_SLOTS && disc == NULL; k++) {
+    int last = (int)body[NVALVE_LAST];
+    for (int j = 0; j < NVALVE_SLOTS && disc == NULL; j++) {     /* from the last step's slot on */
+        int k = (last + j) % NVALVE_SLOTS;
         const double *slot = body + NVALVE_SLOT0 + k * NVALVE_SLOT;
-        if (memcmp(slot, &h, sizeof(double)) == 0) disc = slot + 1;
+        if (memcmp(slot, &h, sizeof(double)) == 0) {
+            disc = slot + 1;
+            body[NVALVE_LAST] = (double)k;
+        }
     }
     if (disc == NULL) return 1;                 /* a step size without its discretisation yet */
     double in[WI_COUNT], out[WO_COUNT];

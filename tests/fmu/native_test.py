@@ -119,12 +119,16 @@ def _counted_python_steps(edition, name, native: bool, sizes) -> int:
 def test_the_native_step_is_the_path_a_step_takes(edition, name):
     """The comparisons above would pass with the native step never taken: of ten steps of one size only the
     first enters Python (it writes the native memory), and each new size once more for the valve (its
-    discretisation is made in Python); with HYDROSERVO_NATIVE_STEP=0 every step does."""
+    discretisation is made in Python, then kept for every valve of that spool in the process); with
+    HYDROSERVO_NATIVE_STEP=0 every step does."""
     same = [STEP] * 10                  # 1 ms: within the controllers' first sample period
     assert _counted_python_steps(edition, name, True, same) == 1
     assert _counted_python_steps(edition, name, False, same) == 10
-    two = [STEP, STEP / 2] * 5
+    # a size no valve of this process has stepped with (the valves of one spool share their discretisations)
+    odd = STEP * (0.7310345 + 0.01 * edition.fmi)
+    two = [STEP, odd] * 5
     assert _counted_python_steps(edition, name, True, two) == (2 if name == "ProportionalValve" else 1)
+    assert _counted_python_steps(edition, name, True, two) == 1        # now known: the first step primes both
 
 
 def test_a_step_the_native_step_declines_is_refused_by_python_with_its_message(edition):

@@ -95,3 +95,28 @@ def test_spool_step_with_pressure_rates_equals_an_ode_with_ramped_pressures(h):
     scale = abs(ref[0] - x0[0])
     assert scale > 0 and abs(got[0] - ref[0]) < 1e-7 * scale + 1e-16
     assert abs(held[0] - ref[0]) > 1e3 * abs(got[0] - ref[0])
+
+
+def test_valves_of_one_spool_share_their_discretisations_and_no_other():
+    """The discretisation depends on the spool's mass, damping and spring and the step: a valve built anew (each
+    run of a study builds its own) finds the ones made before it; a valve with another spring makes its own,
+    which is the exact discretisation of its own spool (against scipy's expm of its matrix)."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    from components.pressure_valve import ProportionalPressureValve, default_parameters
+
+    h = 1.2345e-4
+    first = ProportionalPressureValve(default_parameters())
+    made = first._discretisation(h)
+    again = ProportionalPressureValve(default_parameters())
+    assert again.has_discretisation(h) and again._discretisation(h) is made
+    stiffer = ProportionalPressureValve(default_parameters(spring_stiffness=2 * first.k_s))
+    assert not stiffer.has_discretisation(h)
+    phi, gamma0, _ = stiffer._discretisation(h)
+    a, b = stiffer.spool_matrices()
+    m = np.zeros((3, 3))
+    m[:2, :2], m[:2, 2] = a * h, b * h
+    e = expm(m)
+    assert np.allclose(phi, e[:2, :2].ravel(), rtol=1e-13, atol=0) and np.allclose(gamma0, e[:2, 2], rtol=1e-12)
+    assert phi != made[0]
