@@ -437,7 +437,8 @@ class Master:
     def _time_grid(self) -> list[float]:
         e = self.experiment
         n_steps = int(math.ceil((e.stop_time - e.start_time) / e.step_size - 1e-9))
-        return [e.start_time + n * e.step_size for n in range(n_steps)] + [e.stop_time]
+        # start + n*h for each n, as floats: numpy's products and sums are Python's, a third of the time
+        return (e.start_time + np.arange(n_steps) * e.step_size).tolist() + [e.stop_time]
 
     def _initialise(self, t0: float, vals: list[float]) -> None:
         """Instantiate (or reset), set parameters and the inputs' start values, exit initialisation."""

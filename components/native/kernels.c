@@ -298,7 +298,10 @@ static double abs_power_norm(const double *abs_a, int p, double scale) {
     for (int k = 0; k < p; k++) {
         for (int j = 0; j < EN; j++) {
             double s = 0.0;
-            for (int i = 0; i < EN; i++) s += v[i] * abs_a[i * EN + j] * scale;
+            if (scale == 1.0)       /* x * 1.0 is x: the same sums without the multiplications (0.89 of a step) */
+                for (int i = 0; i < EN; i++) s += v[i] * abs_a[i * EN + j];
+            else
+                for (int i = 0; i < EN; i++) s += v[i] * abs_a[i * EN + j] * scale;
             w[j] = s;
         }
         for (int j = 0; j < EN; j++) v[j] = w[j];
@@ -312,6 +315,14 @@ static double abs_power_norm(const double *abs_a, int p, double scale) {
    `scale`; u_over_c = unit roundoff / |c_(2m+1)| */
 static int ell(const double *abs_a, double norm_a, int m, double scale, double u_over_c) {
     if (norm_a <= 0.0) return 0;
+    if (scale == 1.0) {
+        /* || |A|^(2m+1) ||_1 <= || |A|^2 ||_1^m ||A||_1 (the 1-norm is submultiplicative): when that bound is at
+           most half the tolerance, the norm computed below is under the tolerance too (its rounding is of order
+           1e-14) and ell is 0 -- the same answer without its 2m+1 products (the cylinder's balanced matrices:
+           a bound of about 1.4e4 against 6.6e5 at degree 9) */
+        double b2 = abs_power_norm(abs_a, 2, 1.0);
+        if (pow(b2, (double)m) <= 0.5 * u_over_c) return 0;
+    }
     double alpha = abs_power_norm(abs_a, 2 * m + 1, scale) / (norm_a * scale);
     double l = ceil(log2(alpha / u_over_c) / (2.0 * m));
     if (!(l < 1000.0)) return 2000;             /* not finite: more scaling than hs_expm6 accepts */
