@@ -187,7 +187,8 @@ _LINKS: dict[type, tuple] = {}
 _GETTERS: dict[tuple[type, str], Any] = {}
 #: adapter class -> its parameters' default values (:meth:`HydroSlave.default_values`), read once
 _DEFAULTS: dict[type, dict] = {}
-#: (adapter class, shared variable table) -> (gather map, scatter map, memory length) of its native step
+#: adapter class -> (its shared variable table, its native function, that function's address, the memory's type,
+#: the memory's first words as bytes, where the body starts, the outputs' unpacking) for :meth:`_native_link`
 _NATIVE_MAPS: dict[type, tuple] = {}
 
 
@@ -578,25 +579,30 @@ class HydroSlave(_RuntimeSlave):
         fn = getattr(lib, f"hs_native_{self.NATIVE}", None) if lib is not None else None
         if fn is None:
             return
-        maps = _NATIVE_MAPS.get(type(self))
-        if maps is None or maps[0] is not self.vars:
+        known = _NATIVE_MAPS.get(type(self))
+        if known is None or known[0] is not self.vars or known[1] is not fn:
+            # per class, once: the memory's first words (header, gather and scatter maps), its type, the
+            # function's address and the outputs' unpacking (a link is made at every instantiation and reset)
             vr = {name: i for i, name in enumerate(self._names())}
             gather = [float(vr[name]) for name in self.NATIVE_GATHER]
             scatter = [float(vr[name]) for name in self.NATIVE_SCATTER]
-            maps = _NATIVE_MAPS[type(self)] = (self.vars, gather, scatter)
-        _, gather, scatter = maps
-        g0 = NM_HEADER
-        s0 = g0 + len(gather)
-        b0 = s0 + len(scatter)
-        mem = (ctypes.c_double * (b0 + self.NATIVE_BODY))()
-        mem[NM_GATHER], mem[NM_SCATTER], mem[NM_BODY] = float(g0), float(s0), float(b0)
-        mem[g0:s0] = gather
-        mem[s0:b0] = scatter
-        addresses = (ctypes.cast(fn, ctypes.c_void_p).value or 0, ctypes.addressof(mem), id(_native_pull))
+            g0 = NM_HEADER
+            s0 = g0 + len(gather)
+            b0 = s0 + len(scatter)
+            head = [0.0] * NM_HEADER + gather + scatter
+            head[NM_GATHER], head[NM_SCATTER], head[NM_BODY] = float(g0), float(s0), float(b0)
+            mem_type = ctypes.c_double * (b0 + self.NATIVE_BODY)
+            template = bytes(mem_type(*head))
+            names = tuple(v.name for v in self.OUTPUTS)
+            out = (struct.Struct(f"={len(names)}d").unpack_from, self._x_out[1], names)
+            known = _NATIVE_MAPS[type(self)] = (self.vars, fn, ctypes.cast(fn, ctypes.c_void_p).value or 0,
+                                                mem_type, template, b0, out)
+        _, _, fn_address, mem_type, template, b0, out = known
+        mem = mem_type.from_buffer_copy(template)
+        addresses = (fn_address, ctypes.addressof(mem), id(_native_pull))
         if max(addresses) >= 2 ** 53:                                  # not exact in a double
             return
-        names = tuple(v.name for v in self.OUTPUTS)
-        self._x_out_names = (struct.Struct(f"={len(names)}d").unpack_from, self._x_out[1], names)
+        self._x_out_names = out
         self._nmem, self._nbody = mem, b0
         self._native_pull_fn = _native_pull     # kept by the instance, as the direct step's function
         block[n + XW_NATIVE_FN], block[n + XW_NATIVE_MEM], block[n + XW_PULL_FN] = (float(a) for a in addresses)
