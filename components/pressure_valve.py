@@ -31,6 +31,7 @@ and raises ``P_L = p_A - p_B``; flows are positive *into* the chambers.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 import numpy as np
 from scipy.linalg import expm
 
@@ -59,8 +60,11 @@ def default_parameters(**overrides: float) -> ParameterSet:
     return paper_parameters("cho2001", "pressure_valve", SPECS, **overrides)
 
 
-#: (m_s, b_s, k_s) -> {step size: the spool's discretisation} (:meth:`ProportionalPressureValve._discretisation`)
-_DISCRETISATIONS: dict[tuple[float, float, float], dict[float, tuple]] = {}
+#: (m_s, b_s, k_s) -> {step size: the spool's discretisation} (:meth:`ProportionalPressureValve._discretisation`),
+#: the most recently built spools only (a study that varies a spool parameter builds a new one per run)
+_DISCRETISATIONS: "OrderedDict[tuple[float, float, float], dict[float, tuple]]" = OrderedDict()
+#: the spools kept, and the step sizes kept per spool
+_SPOOLS_KEPT, _STEPS_KEPT = 16, 256
 
 
 class ProportionalPressureValve:
@@ -89,7 +93,13 @@ class ProportionalPressureValve:
         self.p_tr = p.transition_pressure
         # shared by every valve of the same spool (the discretisation depends on m_s, b_s, k_s and h only): a
         # valve built anew for each run of a study finds the step sizes of the runs before it
-        self._disc_cache = _DISCRETISATIONS.setdefault((self.m_s, self.b_s, self.k_s), {})
+        key = (self.m_s, self.b_s, self.k_s)
+        self._disc_cache = _DISCRETISATIONS.get(key)
+        if self._disc_cache is None:
+            self._disc_cache = _DISCRETISATIONS[key] = {}
+            if len(_DISCRETISATIONS) > _SPOOLS_KEPT:
+                _DISCRETISATIONS.popitem(last=False)      # a valve keeps its own, however long it lives
+        _DISCRETISATIONS.move_to_end(key)
 
     # --- metering edges --------------------------------------------------
     def flows(self, x_s: float, p_a: float, p_b: float) -> ValveFlows:
@@ -175,7 +185,7 @@ class ProportionalPressureValve:
             e = expm(m)
             # e[:2, 2] = int_0^h e^{A s} B ds;  e[:2, 3] = int_0^h e^{A (h - s)} B s ds (per unit rate)
             hit = (tuple(e[:2, :2].ravel()), (float(e[0, 2]), float(e[1, 2])), (float(e[0, 3]), float(e[1, 3])))
-            if len(self._disc_cache) > 64:
+            if len(self._disc_cache) > _STEPS_KEPT:
                 self._disc_cache.clear()
             self._disc_cache[h] = hit
         return hit

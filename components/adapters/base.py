@@ -163,8 +163,9 @@ def _direct_step(slave, current_time: float, step_size: float) -> int:
 
 def _native_pull(slave) -> int:
     """Bring ``slave`` up to date after native steps (guard_common.h, "the native step"): its outputs from the
-    exchange block, its clock and its state from the native memory.  0, or 3 if that failed (the guard then
-    reports the call as failed)."""
+    exchange block, its clock and its state from the native memory.  0, or 3 if that failed: the exception is
+    logged with its traceback, as :func:`_direct_step` logs one, and the guard reports the call as failed (a
+    KeyboardInterrupt is then seen as one by the master, which reads the messages)."""
     try:
         unpack, offset, names = slave._x_out_names
         slave.__dict__.update(zip(names, unpack(slave._xblock, offset)))
@@ -172,7 +173,14 @@ def _native_pull(slave) -> int:
         slave.fmu_time = mem[NM_TIME]
         slave.native_take(mem, slave._nbody)
         return 0
-    except BaseException:        # noqa: BLE001  (reported by the guard; nothing may escape into C)
+    except BaseException as exc:        # nothing may escape into C: logged, reported by the guard
+        import traceback
+
+        text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        try:
+            slave.log(f"[native pull] {text}", Status.error)
+        except BaseException:           # noqa: BLE001  (the guard still says that the pull failed)
+            pass
         return 3
 
 

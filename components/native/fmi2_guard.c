@@ -150,7 +150,12 @@ static int flush_log(GuardBase *b) {
 
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
-    if (!native_pull(&g->b, fn)) { g->b.busy = 1; finish(&g->b, HS_ERROR, fn); return 0; }   /* after native steps */
+    if (!native_pull(&g->b, fn)) {   /* after native steps: failed (said); the adapter's message delivered */
+        flush_log(&g->b);
+        g->b.busy = 1;
+        finish(&g->b, HS_ERROR, fn);
+        return 0;
+    }
     double v[N_VARS];
     size_t n = pending_inputs(&g->b, v, keep_fresh), m;
     return n == 0 || FORWARDED(&g->b, fn, p_fmi2SetReal(g->inner, input_vrs(&m), n, v)) <= HS_WARNING;
@@ -432,6 +437,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     BEGIN("fmi2SetFMUstate", MASK_SET_STATE)
     if (!state_known(s)) { G->b.say(&G->b, HS_ERROR, "fmi2SetFMUstate: not a state of this FMU (or freed)"); return fmi2Error; }
     HState *h = (HState *)s;
+    /* the restore replaces the variables, the clock and the state a pull brings: a failed pull (said, as a
+       warning) does not stop it */
+    if (!native_pull_at(&G->b, "fmi2SetFMUstate", HS_WARNING)) {
+        flush_log(&G->b);
+        G->b.error_logged = 0;
+    }
     SYNC("fmi2SetFMUstate", 0)
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
     G->b.inputs_known = 0;

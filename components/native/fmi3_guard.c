@@ -140,7 +140,12 @@ static int flush_log(GuardBase *b) {
 
 /* before a call into Python other than a step: the inputs set into the block, forwarded; 0 if that failed */
 static int sync(Guard *g, const char *fn, int keep_fresh) {
-    if (!native_pull(&g->b, fn)) { g->b.busy = 1; finish(&g->b, HS_ERROR, fn); return 0; }   /* after native steps */
+    if (!native_pull(&g->b, fn)) {   /* after native steps: failed (said); the adapter's message delivered */
+        flush_log(&g->b);
+        g->b.busy = 1;
+        finish(&g->b, HS_ERROR, fn);
+        return 0;
+    }
     double v[N_VARS];
     size_t n = pending_inputs(&g->b, v, keep_fresh), m;
     return n == 0 || FORWARDED(&g->b, fn, p_fmi3SetFloat64(g->inner, input_vrs(&m), n, v, n)) <= HS_WARNING;
@@ -498,6 +503,12 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN("fmi3SetFMUState", MASK_SET_STATE)
     if (!state_known(FMUState)) { G->b.say(&G->b, HS_ERROR, "fmi3SetFMUState: not a state of this FMU (or freed)"); return fmi3Error; }
     HState *h = (HState *)FMUState;
+    /* the restore replaces the variables, the clock and the state a pull brings: a failed pull (said, as a
+       warning) does not stop it */
+    if (!native_pull_at(&G->b, "fmi3SetFMUState", HS_WARNING)) {
+        flush_log(&G->b);
+        G->b.error_logged = 0;
+    }
     SYNC("fmi3SetFMUState", 0)
     G->b.state = h->mode;   /* the state it was taken in; a failed restore leaves the instance stopped */
     G->b.inputs_known = 0;

@@ -632,24 +632,26 @@ static int direct_step(GuardBase *b, double t, double h) {
 }
 
 /* ---- the native step: a step that never enters Python ---------------------------------------------- */
-/* An adapter whose step has a compiled form (components/native/kernels.c, "the native steps": the cylinder,
-   the proportional valve, the translational load, the signal source) hands over with the link its address
+/* An adapter whose step has a compiled form (components/native/kernels.c, "the native steps": every FMU's,
+   a sampled controller's between its samples) hands over with the link its address
    and memory (XW_NATIVE_FN, XW_NATIVE_MEM), plus the Python function that brings the adapter up to date
    (XW_PULL_FN, components/adapters/base.py: ``_native_pull``).  A step in step mode then calls the native
    step on the exchange block, without the GIL and without Python, when the adapter's last own step left the
    memory current (its NM_READY word); if it declines the step (see kernels.c), the adapter is brought up to
    date and takes the step in Python.  The adapter's Python attributes (its outputs, its state, its clock) lag
    behind the native steps (``py_stale``) until the next call into Python: every such call is preceded by
-   ``native_pull`` (the guards' ``sync``, and the direct step).  HYDROSERVO_NATIVE_STEP=0 turns it off. */
+   ``native_pull`` (the guards' ``sync``, and the direct step; a state restore, which replaces all of it, goes
+   on when that fails).  HYDROSERVO_NATIVE_STEP=0 turns it off. */
 enum { NM_READY = 0 };   /* kernels.c: the memory's first word */
 static int native_enabled(void) {
     const char *env = getenv("HYDROSERVO_NATIVE_STEP");
     return !(env && env[0] == '0');
 }
 
-/* the adapter brought up to date after native steps (none: nothing to do); 0 if that failed (said; the
-   native step is then off for this instance) */
-static int native_pull(GuardBase *b, const char *fn) {
+/* the adapter brought up to date after native steps (none: nothing to do); 0 if that failed: said at
+   ``level`` here, the native step then off for this instance, and the adapter's own message (the exception's
+   traceback, ``_native_pull``) left in pythonfmu(3)'s log queue for the caller to deliver (a flush) */
+static int native_pull_at(GuardBase *b, const char *fn, int level) {
     if (!b->py_stale) return 1;
     b->py_stale = 0;
     int was = b->busy;
@@ -666,9 +668,10 @@ static int native_pull(GuardBase *b, const char *fn) {
     b->busy = was;
     if (v == 0) return 1;
     native_forget(b);
-    sayf(b, HS_ERROR, "%s: the FMU's Python state could not be brought up to date after its compiled steps", fn, NULL);
+    sayf(b, level, "%s: the FMU's Python state could not be brought up to date after its compiled steps", fn, NULL);
     return 0;
 }
+static int native_pull(GuardBase *b, const char *fn) { return native_pull_at(b, fn, HS_ERROR); }
 
 /* a direct step of a linked instance (``b->direct_fn`` set, the caller's checks done): the step's status for
    ``finish`` (``fn`` names the call).  ``flush`` has pythonfmu(3) deliver the log messages the step left (a
@@ -682,7 +685,10 @@ static int direct_run(GuardBase *b, double t, double h, int (*flush)(GuardBase *
         b->direct_used = 1;
         return HS_OK;
     }
-    if (!native_pull(b, fn)) { b->direct_used = 1; return HS_ERROR; }   /* declined: Python takes the step */
+    if (!native_pull(b, fn)) {               /* declined: Python takes the step, once it is up to date */
+        b->direct_used = 1;
+        return flush(b) == HS_FATAL ? HS_FATAL : HS_ERROR;   /* the adapter's message to the host */
+    }
     int code = direct_step(b, t, h);
     int flushed = HS_OK;
     if (code < 0) sayf(b, HS_ERROR, "%s: the call of the step into Python failed", fn, NULL);

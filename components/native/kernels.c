@@ -736,7 +736,7 @@ int hs_native_pressure_valve(double *mem, double *block, double t, double h) {
         const double *slot = body + NVALVE_SLOT0 + k * NVALVE_SLOT;
         if (memcmp(slot, &h, sizeof(double)) == 0) {
             disc = slot + 1;
-            body[NVALVE_LAST] = (double)k;
+            body[NVALVE_LAST] = (double)k;      /* where the next search starts: no result depends on it */
         }
     }
     if (disc == NULL) return 1;                 /* a step size without its discretisation yet */

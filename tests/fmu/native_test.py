@@ -322,3 +322,80 @@ def test_every_scenario_gives_the_same_floats_with_and_without_the_native_step(f
     assert on.keys() == off.keys() and len(on) >= 10
     differ = [name for name in on if on[name] != off[name]]
     assert not differ, differ
+
+
+def _failing_pulls(name: str, exc: type[BaseException]):
+    """Every ``name`` adapter class of the FMUs' packages in this process made to raise ``exc`` when a pull
+    takes its state (``native_take``); undone by calling what is returned."""
+    classes = [getattr(m, name) for n, m in list(sys.modules.items())
+               if n.startswith("hydroservo_") and n.endswith(f".adapters.{name}")]
+    assert classes
+    originals = [(cls, cls.__dict__.get("native_take")) for cls in classes]
+
+    def broken(self, mem, body):
+        raise exc("a pull that fails")
+
+    for cls, _ in originals:
+        cls.native_take = broken
+
+    def undo():
+        for cls, original in originals:
+            if original is None:
+                del cls.native_take
+            else:
+                cls.native_take = original
+    return undo
+
+
+def test_a_failed_pull_says_why_and_a_state_restore_still_works(edition):
+    """A pull that fails (here a KeyboardInterrupt raised while the adapter takes its state): the call that needed
+    it fails with the exception named in the host's messages (the master reads an interrupt there); a state
+    restore, which replaces everything a pull brings, still succeeds at the first try, and the steps after it
+    are those of a run that never failed."""
+    messages = []
+    s, vr = _start(edition, "Cylinder", "failing_pull", True, messages)
+    c = calls(s)
+    try:
+        for k in range(3):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+        state = c.get_state()
+        for k in range(3, 6):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+        undo = _failing_pulls("Cylinder", KeyboardInterrupt)
+        try:
+            with pytest.raises(Exception, match="rror"):
+                c.get([vr["stroke"]])                   # a parameter: forwarded to Python, after a pull
+            text = " ".join(m for _, m in messages)
+            assert "KeyboardInterrupt: a pull that fails" in text and "could not be brought up to date" in text
+        finally:
+            undo()
+        c.set_state(state)                              # restored: the instance goes on
+        after = []
+        for k in range(3, 9):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+            after.append(c.get([vr["p_A"], vr["y"]]))
+        # a second state restore after native steps, its pull failing: the restore succeeds, with a warning
+        for k in range(9, 12):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+        undo = _failing_pulls("Cylinder", RuntimeError)
+        try:
+            c.set_state(state)
+        finally:
+            undo()
+        again = []
+        for k in range(3, 9):
+            s.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+            again.append(c.get([vr["p_A"], vr["y"]]))
+        c.free_state(state)
+    finally:
+        s.freeInstance()
+    clean, vr2 = _start(edition, "Cylinder", "clean_pull", True)
+    try:
+        want = []
+        for k in range(9):
+            clean.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+            if k >= 3:
+                want.append(calls(clean).get([vr2["p_A"], vr2["y"]]))
+    finally:
+        clean.freeInstance()
+    assert after == want and again == want

@@ -120,3 +120,17 @@ def test_valves_of_one_spool_share_their_discretisations_and_no_other():
     e = expm(m)
     assert np.allclose(phi, e[:2, :2].ravel(), rtol=1e-13, atol=0) and np.allclose(gamma0, e[:2, 2], rtol=1e-12)
     assert phi != made[0]
+
+
+def test_the_shared_discretisations_keep_the_latest_spools_only():
+    """A study that varies a spool parameter builds a new spool per run: the process keeps the discretisations
+    of the 16 latest, not of every one (a valve still holding its own after they are dropped)."""
+    from components import pressure_valve as pv
+
+    first = pv.ProportionalPressureValve(pv.default_parameters(spool_damping=1.0))
+    made = first._discretisation(1e-4)
+    for k in range(40):
+        pv.ProportionalPressureValve(pv.default_parameters(spool_damping=2.0 + k))._discretisation(1e-4)
+    assert len(pv._DISCRETISATIONS) <= pv._SPOOLS_KEPT
+    assert (first.m_s, first.b_s, first.k_s) not in pv._DISCRETISATIONS
+    assert first._discretisation(1e-4) is made
