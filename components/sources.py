@@ -38,6 +38,12 @@ DEFAULTS = dict(kind=0.0, value=0.0, initial=0.0, final=0.0, time=0.0, start=0.0
                 amplitude=0.0, frequency=0.0, offset=0.0, phase=0.0)
 
 
+def angular_frequency(frequency: float) -> float:
+    """``2 pi f`` [rad/s] of a sine of ``frequency`` [Hz], as every form of the sine computes it (the compiled
+    step of the SignalSource FMU is handed this value)."""
+    return 2.0 * math.pi * frequency
+
+
 def signal(kind: str, **a: float) -> Callable[[float], float]:
     """``f(t)`` for a signal kind and its (already checked, numeric) arguments."""
     if kind == "constant":
@@ -50,14 +56,14 @@ def signal(kind: str, **a: float) -> Callable[[float], float]:
         start, y0, rate, stop = a["start"], a["initial"], a["rate"], a.get("stop", math.inf)
         return lambda t: y0 + rate * (min(max(t, start), stop) - start)
     if kind == "sine":
-        amp, w = a["amplitude"], 2.0 * math.pi * a["frequency"]
+        amp, w = a["amplitude"], angular_frequency(a["frequency"])
         off, phase, start = a.get("offset", 0.0), a.get("phase", 0.0), a.get("start", 0.0)
         return lambda t: off if t < start - TIME_TOLERANCE else off + amp * math.sin(w * (t - start) + phase)
     if kind == "step_or_sine":
         amp, freq, t0 = a["amplitude"], a["frequency"], a.get("time", 0.0)
         if freq == 0.0:
             return lambda t: amp if t >= t0 - TIME_TOLERANCE else 0.0
-        w = 2.0 * math.pi * freq
+        w = angular_frequency(freq)
         return lambda t: amp * math.sin(w * (t - t0)) if t >= t0 - TIME_TOLERANCE else 0.0
     raise ParameterError(f"unknown signal kind {kind!r}; valid: {', '.join(KINDS)}")
 
@@ -71,7 +77,7 @@ def signal_rate(kind: str, **a: float) -> Callable[[float], float]:
         start, rate, stop = a["start"], a["rate"], a.get("stop", math.inf)
         return lambda t: rate if start - TIME_TOLERANCE <= t < stop - TIME_TOLERANCE else 0.0
     if kind in ("sine", "step_or_sine"):
-        amp, w = a["amplitude"], 2.0 * math.pi * a["frequency"]
+        amp, w = a["amplitude"], angular_frequency(a["frequency"])
         phase = a.get("phase", 0.0) if kind == "sine" else 0.0
         start = a.get("start", 0.0) if kind == "sine" else a.get("time", 0.0)
         return lambda t: 0.0 if t < start - TIME_TOLERANCE else amp * w * math.cos(w * (t - start) + phase)

@@ -1,9 +1,7 @@
 """FMU adapter: a signal source (step, ramp, sine ...) -- physics in components.sources."""
-import math
-
 from .base import HydroSlave as Fmi2Slave
 from ..registry import FMUS
-from ..sources import DEFAULTS, SPECS, from_parameters, rate_from_parameters
+from ..sources import DEFAULTS, SPECS, TIME_TOLERANCE, angular_frequency, from_parameters, rate_from_parameters
 
 
 def _signal_and_rate(params):
@@ -21,7 +19,7 @@ class SignalSource(Fmi2Slave):
     # the native step (kernels.c: hs_native_signal_source): the signal and its rate at the step's end
     NATIVE = "signal_source"
     NATIVE_SCATTER = ("y", "dy_dt")
-    NATIVE_BODY = 13
+    NATIVE_BODY = 14
 
     @classmethod
     def default_values(cls):
@@ -40,8 +38,8 @@ class SignalSource(Fmi2Slave):
 
     def native_prime(self, mem, body, h):
         # the parameters the signal was built from (fixed after the initialisation; a restored state rebuilds it
-        # from its own), and 2 pi f as components.sources computes it
-        mem[body:body + 13] = [self.kind, self.value, self.initial, self.final, self.time, self.start, self.stop,
+        # from its own), 2 pi f and the switching tolerance of components.sources
+        mem[body:body + 14] = [self.kind, self.value, self.initial, self.final, self.time, self.start, self.stop,
                                self.rate, self.amplitude, self.frequency, self.offset, self.phase,
-                               2.0 * math.pi * self.frequency]
+                               angular_frequency(self.frequency), TIME_TOLERANCE]
         return True

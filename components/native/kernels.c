@@ -772,13 +772,12 @@ int hs_native_translational_load(double *mem, double *block, double t, double h)
 }
 
 /* SignalSource (components/sources.py, signal and signal_rate at the step's end): scatter y, dy_dt; body
-   the kind, then value, initial, final, time, start, stop, rate, amplitude, frequency, offset, phase and
-   2 pi frequency (as the Python form computes it) */
+   the kind, then value, initial, final, time, start, stop, rate, amplitude, frequency, offset, phase,
+   2 pi frequency and the switching tolerance (components/sources.py: angular_frequency, TIME_TOLERANCE) */
 enum { SK_KIND, SK_VALUE, SK_INITIAL, SK_FINAL, SK_TIME, SK_START, SK_STOP, SK_RATE, SK_AMP, SK_FREQ, SK_OFFSET,
-       SK_PHASE, SK_W, SK_COUNT };
-#define SOURCE_TOLERANCE 1e-9   /* components/sources.py: TIME_TOLERANCE */
+       SK_PHASE, SK_W, SK_TOL, SK_COUNT };
 static int source_values(const double *p, double t, double *y, double *dy) {
-    double tol = SOURCE_TOLERANCE;
+    double tol = p[SK_TOL];
     switch ((int)p[SK_KIND]) {
     case 0:
         *y = p[SK_VALUE]; *dy = 0.0; return 0;

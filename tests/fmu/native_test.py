@@ -399,3 +399,49 @@ def test_a_failed_pull_says_why_and_a_state_restore_still_works(edition):
     finally:
         clean.freeInstance()
     assert after == want and again == want
+
+
+@pytest.mark.parametrize("params", [
+    dict(kind=0.0, value=2.5),
+    dict(kind=1.0, initial=-1.0, final=3.0, time=0.0012),
+    dict(kind=2.0, initial=0.5, start=0.001, stop=0.004, rate=250.0),
+    dict(kind=3.0, offset=0.2, amplitude=1.5, frequency=90.0, start=0.0015, phase=0.3),
+    dict(kind=4.0, amplitude=2.0, frequency=0.0, time=0.002),
+    dict(kind=4.0, amplitude=2.0, frequency=70.0, time=0.002),
+], ids=["constant", "step", "ramp", "sine", "step_or_sine-step", "step_or_sine-sine"])
+def test_every_signal_kind_steps_natively_as_in_python(lib, monkeypatch, params):
+    """The source's compiled step for each signal kind, switching instants and the ramp's ends inside the run,
+    against its Python step: the value and the rate after every step equal to the bit."""
+    import ctypes
+    import struct
+
+    from components.adapters import base
+
+    def linked():
+        s, block, vr, n = _linked("SignalSource", lib, monkeypatch)
+        s.enter_initialization_mode()           # the parameters, then the initialisation again
+        for k, v in params.items():
+            setattr(s, k, v)
+        s.exit_initialization_mode()
+        return s, block, vr, n
+
+    py, py_block, vr, n = linked()
+    nat, nat_block, _, _ = linked()
+    fn_type = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+    native = fn_type(int(nat_block[n + base.XW_NATIVE_FN]))
+    outs = [vr["y"], vr["dy_dt"]]
+    t, taken, values = 0.0, 0, []
+    for step in range(60):
+        py.do_step(t, STEP)
+        if nat._nmem[base.NM_READY] == 1.0 and native(ctypes.addressof(nat._nmem), ctypes.addressof(nat_block),
+                                                     t, STEP) == 0:
+            taken += 1
+        else:
+            nat.do_step(t, STEP)
+        t += STEP
+        assert struct.pack("2d", *(nat_block[r] for r in outs)) == struct.pack("2d", *(py_block[r] for r in outs)), \
+            f"step {step}"
+        values.append(nat_block[vr["y"]])
+    assert taken == 59
+    # the parameters took: the constant is its value, every other kind moves within the run
+    assert values[-1] == 2.5 if params["kind"] == 0.0 else len(set(values)) >= 2
