@@ -271,13 +271,17 @@ int hs_pressure_valve_step(const double *c, const double *in, double *out) {
 #define EN 6
 typedef double Mat[EN * EN];
 
+/* C = A B, each element's products summed in k's order from 0.0 (a row at a time, so the compiler can keep the
+   row in registers: the same floats as the inner-product loop) */
 static void mat_mul(const double *a, const double *b, double *c) {
-    for (int i = 0; i < EN; i++)
-        for (int j = 0; j < EN; j++) {
-            double s = 0.0;
-            for (int k = 0; k < EN; k++) s += a[i * EN + k] * b[k * EN + j];
-            c[i * EN + j] = s;
+    for (int i = 0; i < EN; i++) {
+        double row[EN] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (int k = 0; k < EN; k++) {
+            double aik = a[i * EN + k];
+            for (int j = 0; j < EN; j++) row[j] += aik * b[k * EN + j];
         }
+        for (int j = 0; j < EN; j++) c[i * EN + j] = row[j];
+    }
 }
 
 static double norm1(const double *a) {          /* largest column sum of |a| */
@@ -321,7 +325,9 @@ static int ell(const double *abs_a, double norm_a, int m, double scale, double u
            1e-14) and ell is 0 -- the same answer without its 2m+1 products (the cylinder's balanced matrices:
            a bound of about 1.4e4 against 6.6e5 at degree 9) */
         double b2 = abs_power_norm(abs_a, 2, 1.0);
-        if (pow(b2, (double)m) <= 0.5 * u_over_c) return 0;
+        double bound = b2;
+        for (int k = 1; k < m; k++) bound *= b2;        /* b2^m by products: pow's cost for an integer power */
+        if (bound <= 0.5 * u_over_c) return 0;
     }
     double alpha = abs_power_norm(abs_a, 2 * m + 1, scale) / (norm_a * scale);
     double l = ceil(log2(alpha / u_over_c) / (2.0 * m));
@@ -367,7 +373,40 @@ static int pade_solve(const double *u, const double *v, double *x) {
     return 0;
 }
 
-int hs_expm6(const double *a_in, double *out) {
+/* pade_solve's column ``col`` alone: (V - U) x = (V + U)[:, col], the same operations on that column (the
+   pivots depend on V - U only, and each column is eliminated and substituted by itself), so the same floats */
+static int pade_solve_column(const double *u, const double *v, int col_index, double *x) {
+    Mat q;
+    for (int i = 0; i < EN * EN; i++) q[i] = v[i] - u[i];
+    for (int i = 0; i < EN; i++) x[i] = v[i * EN + col_index] + u[i * EN + col_index];
+    for (int col = 0; col < EN; col++) {
+        int piv = col;
+        for (int r = col + 1; r < EN; r++) if (fabs(q[r * EN + col]) > fabs(q[piv * EN + col])) piv = r;
+        if (!(q[piv * EN + col] != 0.0)) return -1;
+        if (piv != col) {
+            for (int k = 0; k < EN; k++) {
+                double t = q[col * EN + k]; q[col * EN + k] = q[piv * EN + k]; q[piv * EN + k] = t;
+            }
+            double t = x[col]; x[col] = x[piv]; x[piv] = t;
+        }
+        for (int r = col + 1; r < EN; r++) {
+            double f = q[r * EN + col] / q[col * EN + col];
+            if (f == 0.0) continue;
+            for (int k = col; k < EN; k++) q[r * EN + k] -= f * q[col * EN + k];
+            x[r] -= f * x[col];
+        }
+    }
+    for (int r = EN - 1; r >= 0; r--) {
+        double s = x[r];
+        for (int j = r + 1; j < EN; j++) s -= q[r * EN + j] * x[j];
+        x[r] = s / q[r * EN + r];
+    }
+    return 0;
+}
+
+/* exp(A) into ``out`` (6x6), or with ``col_index`` >= 0 and no squaring needed only its column col_index into
+   out[0..5] (*whole = 0; with squarings the whole matrix, *whole = 1) */
+static int expm6_core(const double *a_in, double *out, int col_index, int *whole) {
     Mat a, a2, a4, a6, a8, abs_a, u, v, t, t2;
     const double theta3 = 1.495585217958292e-2, theta5 = 2.539398330063230e-1, theta7 = 9.504178996162932e-1,
                  theta9 = 2.097847961257068e0, theta13 = 4.25;
@@ -380,7 +419,9 @@ int hs_expm6(const double *a_in, double *out) {
     mat_mul(a, a, a2);
     mat_mul(a2, a2, a4);
     mat_mul(a4, a2, a6);
-    double d4 = pow(norm1(a4), 0.25), d6 = pow(norm1(a6), 1.0 / 6.0);
+    /* ||A^4||^(1/4) and ||A^6||^(1/6) by roots (sqrt is correctly rounded; pow costs several times more): within
+       an ulp or two of pow's, and they only pick the degree against thresholds with a margin */
+    double d4 = sqrt(sqrt(norm1(a4))), d6 = cbrt(sqrt(norm1(a6)));
     double eta1 = d4 > d6 ? d4 : d6;
     int m = 13, s = 0;
     const double *b = PADE13;
@@ -388,7 +429,7 @@ int hs_expm6(const double *a_in, double *out) {
     else if (eta1 < theta5 && ell(abs_a, norm_a, 5, 1.0, uc5) == 0) { m = 5; b = PADE5; }
     else {
         mat_mul(a4, a4, a8);
-        double d8 = pow(norm1(a8), 0.125);
+        double d8 = sqrt(sqrt(sqrt(norm1(a8))));
         double eta3 = d6 > d8 ? d6 : d8;
         if (eta3 < theta7 && ell(abs_a, norm_a, 7, 1.0, uc7) == 0) { m = 7; b = PADE7; }
         else if (eta3 < theta9 && ell(abs_a, norm_a, 9, 1.0, uc9) == 0) { m = 9; b = PADE9; }
@@ -427,6 +468,13 @@ int hs_expm6(const double *a_in, double *out) {
             for (int i = 0; i < EN * EN; i++) { t[i] += b[2 * k + 1] * even[k][i]; v[i] += b[2 * k] * even[k][i]; }
         mat_mul(a, t, u);
     }
+    if (col_index >= 0 && s == 0) {
+        *whole = 0;
+        if (pade_solve_column(u, v, col_index, out) != 0) return -1;
+        for (int i = 0; i < EN; i++) if (!isfinite(out[i])) return -1;
+        return 0;
+    }
+    *whole = 1;
     if (pade_solve(u, v, out) != 0) return -1;
     for (int k = 0; k < s; k++) {
         mat_mul(out, out, t);
@@ -434,6 +482,11 @@ int hs_expm6(const double *a_in, double *out) {
     }
     for (int i = 0; i < EN * EN; i++) if (!isfinite(out[i])) return -1;
     return 0;
+}
+
+int hs_expm6(const double *a_in, double *out) {
+    int whole;
+    return expm6_core(a_in, out, -1, &whole);
 }
 
 /* The last column of exp(A) through a balanced matrix: B = D^-1 A D with D a diagonal of powers of two
@@ -470,16 +523,19 @@ static int expm6_last_column_balanced(const double *a_in, double *col) {
             }
         }
     }
-    if (hs_expm6(b, e) != 0) return -1;
-    for (int i = 0; i < EN; i++) col[i] = d[i] * e[i * EN + 5] / d[5];
+    int whole;
+    if (expm6_core(b, e, 5, &whole) != 0) return -1;
+    for (int i = 0; i < EN; i++) col[i] = d[i] * (whole ? e[i * EN + 5] : e[i]) / d[5];
     return 0;
 }
 
 /*
  * hs_cylinder_step -- components/cylinder.py, DoubleActingCylinder.step (exponential Rosenbrock-Euler
  * sub-steps on the augmented matrix [[J, f], [0, 0]] dt) and what the adapter publishes of the new state
- * (components/adapters/Cylinder.py, _publish). The derivative, the Jacobian and the published values are
- * the Python form's expressions in its order; the exponential is hs_expm6.
+ * (components/adapters/Cylinder.py, _publish). The derivative and the published values are the Python form's
+ * expressions in its order (the same floats); the Jacobian's too, except its port slopes, which reuse each
+ * edge's power (port_terms: within an ulp or two); the exponential is hs_expm6 on the balanced matrix, and
+ * only its last column is solved for when it needs no squaring.
  * hs_cylinder_outputs -- the published values alone, of a given state (the same code: tested to the bit).
  */
 /* the cylinder's constants (DoubleActingCylinder.__init__) */
@@ -515,44 +571,35 @@ static void edges(const double *q, double tau_lin, double tau, double *ks, doubl
     *kt = py_max(q[P_K_T] + q[P_DKT_DT] * dt, 0.0);
 }
 
-static double port_flow(const double *q, double tau_lin, double p, double tau) {
+/* FlowPort.flow, .slope and .rate at one pressure and time, together (the orifice form, or the linear one).
+   The flow and the rate are FlowPort's expressions to the bit; each edge's (dp^2 + p_tr^2)^-1/4 is computed
+   once for the three, and the slope's (dp^2 + p_tr^2)^-5/4 is that power over dp^2 + p_tr^2 (FlowPort.slope
+   takes its own power: within an ulp or two of it; the slope enters only the step's Jacobian). */
+typedef struct { double flow, slope, rate; } PortTerms;
+
+static void port_terms(const double *q, double tau_lin, double p, double tau, PortTerms *o) {
     if (q[P_ORIFICE] != 0.0) {
+        double dtau = tau - tau_lin;
         double ks, kt;
         edges(q, tau_lin, tau, &ks, &kt);
         double r2 = q[P_P_TR] * q[P_P_TR];
         double ds = q[P_P_S] - p, dt = p - q[P_P_T];
-        return ks * ds * pow(ds * ds + r2, -0.25) - kt * dt * pow(dt * dt + r2, -0.25);
+        double ss = ds * ds + r2, st = dt * dt + r2;
+        double rs = pow(ss, -0.25), rt = pow(st, -0.25);
+        o->flow = ks * ds * rs - kt * dt * rt;
+        o->slope = -ks * ((0.5 * ds * ds + r2) * (rs / ss)) - kt * ((0.5 * dt * dt + r2) * (rt / st));
+        double es = q[P_K_S] + q[P_DKS_DT] * dtau > 0.0 ? q[P_DKS_DT] : 0.0;
+        double et = q[P_K_T] + q[P_DKT_DT] * dtau > 0.0 ? q[P_DKT_DT] : 0.0;
+        o->rate = es * ds * rs - et * dt * rt;
+        return;
     }
-    return q[P_Q] + q[P_DQ_DP] * (p - q[P_P_LIN]) + q[P_DQ_DT] * (tau - tau_lin);
-}
-
-static double port_flow_slope(const double *q, double tau_lin, double p, double tau) {
-    if (q[P_ORIFICE] != 0.0) {
-        double ks, kt;
-        edges(q, tau_lin, tau, &ks, &kt);
-        double r2 = q[P_P_TR] * q[P_P_TR];
-        double ds = q[P_P_S] - p, dt = p - q[P_P_T];
-        double gs = (0.5 * ds * ds + r2) * pow(ds * ds + r2, -1.25);
-        double gt = (0.5 * dt * dt + r2) * pow(dt * dt + r2, -1.25);
-        return -ks * gs - kt * gt;
-    }
-    return q[P_DQ_DP];
-}
-
-static double port_flow_rate(const double *q, double tau_lin, double p, double tau) {
-    if (q[P_ORIFICE] != 0.0) {
-        double dt = tau - tau_lin;
-        double r2 = q[P_P_TR] * q[P_P_TR];
-        double ds = q[P_P_S] - p, dtk = p - q[P_P_T];
-        double rs = q[P_K_S] + q[P_DKS_DT] * dt > 0.0 ? q[P_DKS_DT] : 0.0;
-        double rt = q[P_K_T] + q[P_DKT_DT] * dt > 0.0 ? q[P_DKT_DT] : 0.0;
-        return rs * ds * pow(ds * ds + r2, -0.25) - rt * dtk * pow(dtk * dtk + r2, -0.25);
-    }
-    return q[P_DQ_DT];
+    o->flow = q[P_Q] + q[P_DQ_DP] * (p - q[P_P_LIN]) + q[P_DQ_DT] * (tau - tau_lin);
+    o->slope = q[P_DQ_DP];
+    o->rate = q[P_DQ_DT];
 }
 
 /* DoubleActingCylinder._derivative: (dp~_A, dp~_B, v') with the terms its Jacobian needs */
-typedef struct { double dpa, dpb, acc, pa, sa, pb, sb, va, vb, ka, kb, da, db, dfr, kst, bst, m; } Deriv;
+typedef struct { double dpa, dpb, acc, pa, sa, pb, sb, va, vb, ka, kb, da, db, dfr, kst, bst, m; PortTerms qa, qb; } Deriv;
 
 static void cyl_derivative(const Cyl *z, double x0, double x1, double y, double v, double tau, Deriv *d) {
     const double *c = z->c, *load = z->load;
@@ -564,8 +611,10 @@ static void cyl_derivative(const Cyl *z, double x0, double x1, double y, double 
     d->ka = c[C_BETA] / d->va;
     d->kb = c[C_BETA] / d->vb;
     double leak = c[C_CI] * (d->pa - d->pb);
-    d->dpa = d->ka * (port_flow(z->qa, z->tau_lin, d->pa, tau) - aa * v - leak);
-    d->dpb = d->kb * (port_flow(z->qb, z->tau_lin, d->pb, tau) + ab * v + leak);
+    port_terms(z->qa, z->tau_lin, d->pa, tau, &d->qa);
+    port_terms(z->qb, z->tau_lin, d->pb, tau, &d->qb);
+    d->dpa = d->ka * (d->qa.flow - aa * v - leak);
+    d->dpb = d->kb * (d->qb.flow + ab * v + leak);
     d->da = c[C_CAV] != 0.0 ? py_max(0.0, c[C_PVAP] - x0) : 0.0;
     d->db = c[C_CAV] != 0.0 ? py_max(0.0, c[C_PVAP] - x1) : 0.0;
     d->dpa += d->da * aa * v / d->va;
@@ -630,10 +679,10 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
     for (long i = 0; i < ns; i++) {
         Deriv d;
         cyl_derivative(&z, x0, x1, y, v, tau, &d);
-        double j00 = d.ka * (port_flow_slope(z.qa, z.tau_lin, d.pa, tau) - ci) * d.sa;
+        double j00 = d.ka * (d.qa.slope - ci) * d.sa;
         double j02 = -d.dpa * aa / d.va;
         double j03 = -d.ka * aa;
-        double j11 = d.kb * (port_flow_slope(z.qb, z.tau_lin, d.pb, tau) - ci) * d.sb;
+        double j11 = d.kb * (d.qb.slope - ci) * d.sb;
         double j12 = d.dpb * ab / d.vb;
         double j13 = d.kb * ab;
         if (d.da > 0.0) {
@@ -648,9 +697,9 @@ int hs_cylinder_step(const double *c, const double *in, double *out) {
         }
         double *r0 = aug, *r1 = aug + EN, *r2 = aug + 2 * EN, *r3 = aug + 3 * EN;
         r0[0] = j00 * dt; r0[1] = d.ka * ci * d.sb * dt; r0[2] = j02 * dt; r0[3] = j03 * dt;
-        r0[4] = d.ka * port_flow_rate(z.qa, z.tau_lin, d.pa, tau) * dt; r0[5] = d.dpa * dt;
+        r0[4] = d.ka * d.qa.rate * dt; r0[5] = d.dpa * dt;
         r1[0] = d.kb * ci * d.sa * dt; r1[1] = j11 * dt; r1[2] = j12 * dt; r1[3] = j13 * dt;
-        r1[4] = d.kb * port_flow_rate(z.qb, z.tau_lin, d.pb, tau) * dt; r1[5] = d.dpb * dt;
+        r1[4] = d.kb * d.qb.rate * dt; r1[5] = d.dpb * dt;
         r2[3] = dt; r2[5] = v * dt;
         r3[0] = aa / d.m * d.sa * dt; r3[1] = -ab / d.m * d.sb * dt;
         r3[2] = -(z.load[L_K] + d.kst) / d.m * dt; r3[3] = -(d.dfr + z.load[L_B] + d.bst) / d.m * dt;
