@@ -345,21 +345,37 @@ def _ecos_time(ssp: Path, step_size: float, stop_time: float) -> float:
     return wall
 
 
-def _best_of(run, repeat: int, budget_s: float = 1.0, cap: int = 20) -> float:
-    """The least of ``run()``'s times over at least ``repeat`` runs, more while they took less than
-    ``budget_s`` in all (at most ``cap``): a run of 10-50 ms on a shared machine needs more than three samples for
-    its least to mean anything, and every host gets the same rule."""
-    times = []
-    while len(times) < repeat or (sum(times) < budget_s and len(times) < cap):
-        times.append(run())
-    return min(times)
+def _best_in_turn(runs: dict, repeat: int, budget_s: float = 1.0, cap: int = 20) -> dict:
+    """Each of ``runs`` (name -> a function returning its wall time) run once per round, in turn, the round's
+    order rotated; rounds go on to at least ``repeat``, and more while all the runs took less than ``budget_s``
+    per host in all (at most ``cap``); each host's least time.  In turn, because a shared machine's speed moves
+    by tens of percent over seconds: hosts timed one after the other in blocks each see a different machine,
+    and their ratio moves with it (force_step's ratio against Ecos ranged 1.96-3.67 over ten benches timed in
+    blocks).  A run that raises is dropped from the rounds: its entry is the exception."""
+    best: dict = {name: math.inf for name in runs}
+    live = list(runs)
+    spent = 0.0
+    rounds = 0
+    while live and (rounds < repeat or (spent < budget_s * len(runs) and rounds < cap)):
+        k = rounds % len(live)
+        for name in live[k:] + live[:k]:
+            try:
+                t = runs[name]()
+            except Exception as exc:           # a peer's own failure is reported, not fatal to the bench
+                best[name] = exc
+                continue
+            spent += t
+            best[name] = min(best[name], t)
+        live = [n for n in live if not isinstance(best[n], Exception)]
+        rounds += 1
+    return best
 
 
 def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
     """Issue 23's side-by-side table: each scenario exported as one .ssp and stepped at the plant step by our
-    master, libcosim and Ecos in this process, the best of ``repeat`` runs each or more (:func:`_best_of`); a
-    peer that is not installed (an optional import) prints "not installed", one that fails prints why in one
-    line."""
+    master, libcosim and Ecos in this process, in turn round by round, each host's best of at least ``repeat``
+    runs (:func:`_best_in_turn`); a peer that is not installed (an optional import) prints "not installed", one
+    that fails prints why in one line."""
     import importlib.util
     import tempfile
 
@@ -371,20 +387,28 @@ def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
     for name, stop in PEER_RUNS.items():
         resolved = resolve_scenario(name, {"stop_time": stop})
         h = resolved.experiment.step_size
-        ours = _best_of(lambda: _ours_on_export(resolved, fmu_dir), repeat)
-        parts = [f"ours_s={ours:.3f}"]
-        fastest = math.inf
         with tempfile.TemporaryDirectory() as tmp:
             ssp = export_ssp(name, Path(tmp), {"stop_time": stop}, Path(fmu_dir or DEFAULT_FMU_DIR))
+            runs = {"ours": lambda: _ours_on_export(resolved, fmu_dir)}
+            missing = []
             for peer, (module, fn) in runners.items():
                 if importlib.util.find_spec(module) is None:
-                    parts.append(f"{peer}=not installed")
-                    continue
-                try:
-                    t = _best_of(lambda: fn(ssp, h, stop), repeat)
-                except Exception as exc:            # a peer's own failure is reported, not fatal to the bench
-                    parts.append(f"{peer}=failed ({type(exc).__name__}: {str(exc)[:120]})")
-                    continue
+                    missing.append(peer)
+                else:
+                    runs[peer] = lambda fn=fn: fn(ssp, h, stop)
+            best = _best_in_turn(runs, repeat)
+        ours = best["ours"]
+        if isinstance(ours, Exception):
+            raise ours
+        parts = [f"ours_s={ours:.3f}"]
+        fastest = math.inf
+        for peer in runners:
+            t = best.get(peer)
+            if peer in missing:
+                parts.append(f"{peer}=not installed")
+            elif isinstance(t, Exception):
+                parts.append(f"{peer}=failed ({type(t).__name__}: {str(t)[:120]})")
+            else:
                 fastest = min(fastest, t)
                 parts.append(f"{peer}_s={t:.3f} ({t / ours:.1f}x)")
         verdict = ""
