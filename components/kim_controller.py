@@ -268,7 +268,17 @@ class StateFeedback(SampledController):
         return self._control(inputs)[0]
 
     def update(self, inputs: dict[str, float]) -> None:
-        _, v = self._control(inputs)
+        self._estimate(inputs, self._control(inputs)[1])
+
+    def sample(self, inputs: dict[str, float]) -> float:
+        """:meth:`output` then :meth:`update` with one evaluation of :meth:`_control` (a pure function of the
+        state and the inputs, which both would evaluate: the same floats at half the cost)."""
+        self.u, v = self._control(inputs)
+        self._estimate(inputs, v)
+        return self.u
+
+    def _estimate(self, inputs: dict[str, float], v: float) -> None:
+        """The one-step-ahead estimator and the integrator, eq. (31), with ``v(k)`` from :meth:`_control`."""
         zhat = np.array(self.state[:3])
         innovation = inputs["y"] - float(self.hvec @ zhat)
         znext = self.phi @ zhat + self.gamma * v + self.L * innovation
