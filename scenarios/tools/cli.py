@@ -270,9 +270,18 @@ def cmd_bench(args) -> int:
     for n in names or []:
         if n not in BENCHMARKS:
             raise ScenarioError(f"no benchmark {n!r}; valid: {', '.join(BENCHMARKS)}")
+    # an option the chosen mode does not use is refused, not ignored
+    mode = "--against" if args.against else "--sweep" if args.sweep else "--rhs" if args.rhs else None
+    if args.pairs is not None and not args.against:
+        raise ScenarioError(f"--pairs {args.pairs} applies to --against only (pairs of runs of two revisions)")
+    if mode is not None and (names or args.repeat is not None):
+        given = " ".join(names or []) if names else f"--repeat {args.repeat}"
+        raise ScenarioError(f"{given}: not used with {mode}, which runs its own measurement "
+                            "(benchmark names and --repeat are for the default bench)")
     if args.against:
         from .bench_against import against
-        against(args.against, 200 if args.sweep is None else args.sweep, args.pairs, Path(args.fmus))
+        against(args.against, 200 if args.sweep is None else args.sweep, 8 if args.pairs is None else args.pairs,
+                Path(args.fmus))
         return 0
     if args.sweep:
         from .bench import bench_sweep
@@ -282,7 +291,7 @@ def cmd_bench(args) -> int:
         from .bench import rhs_rates
         rhs_rates()
         return 0
-    main(names, Path(args.fmus), args.repeat)
+    main(names, Path(args.fmus), 3 if args.repeat is None else args.repeat)
     return 0
 
 
@@ -383,12 +392,12 @@ def build_parser() -> argparse.ArgumentParser:
     pb = sub.add_parser("bench", help="co-simulation cost against a monolithic RK4 baseline",
                         description="Print NAME: cosim_s=... monolithic_s=... ratio=... rtf=... per benchmark.")
     pb.add_argument("names", nargs="*", help="benchmarks (default: all)")
-    pb.add_argument("--repeat", type=int, default=3, help="best of N runs (default 3)")
+    pb.add_argument("--repeat", type=int, default=None, help="best of N runs (default 3)")
     pb.add_argument("--sweep", type=int, metavar="RUNS", help="instead: sweep throughput on 1 and 2 workers")
     pb.add_argument("--against", metavar="REV",
                     help="with --sweep (default 200 runs): this checkout against git revision REV, in turn, "
                          "each with its own FMU build; the ratio pair by pair and its median")
-    pb.add_argument("--pairs", type=int, default=8, help="pairs of runs for --against (default 8)")
+    pb.add_argument("--pairs", type=int, default=None, help="pairs of runs for --against (default 8)")
     pb.add_argument("--rhs", action="store_true",
                     help="instead: right-hand-side calls/s of the one-ODE model against the hand-coupled references")
     pb.add_argument("--fmus", default=str(DEFAULT_FMU_DIR), help="folder with the built FMUs")

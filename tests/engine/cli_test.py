@@ -65,6 +65,9 @@ def test_run_smoke(fmu_dir, tmp_path):
     (["run", "velocity_step", "--set", "controller=pid"], "valid: feedback_linearization, taylor, taylor_integral"),
     (["run", "force_step", "--set", "cylinder.mass=1", "--fmus", "FMU_DIR"], "has no parameter 'mass'; valid:"),
     (["run", "force_step", "--fmus", "/nonexistent"], "missing FMU"),
+    (["bench", "--pairs", "3"], "--pairs 3 applies to --against only"),
+    (["bench", "--sweep", "20", "--repeat", "5"], "--repeat 5: not used with --sweep"),
+    (["bench", "--rhs", "force_step"], "force_step: not used with --rhs"),
 ])
 def test_user_errors_are_one_line_without_traceback(fmu_dir, args, text):
     out = cli(*[str(fmu_dir) if a == "FMU_DIR" else a for a in args])
