@@ -405,7 +405,8 @@ static int pade_solve_column(const double *u, const double *v, int col_index, do
 }
 
 /* exp(A) into ``out`` (6x6), or with ``col_index`` >= 0 and no squaring needed only its column col_index into
-   out[0..5] (*whole = 0; with squarings the whole matrix, *whole = 1) */
+   out[0..5] (*whole = 0; with squarings the whole matrix, *whole = 1).  A column is checked for finite values
+   alone: another column's overflow (entries near 1e306, which no cylinder makes) no longer declines it */
 static int expm6_core(const double *a_in, double *out, int col_index, int *whole) {
     Mat a, a2, a4, a6, a8, abs_a, u, v, t, t2;
     const double theta3 = 1.495585217958292e-2, theta5 = 2.539398330063230e-1, theta7 = 9.504178996162932e-1,
@@ -420,7 +421,8 @@ static int expm6_core(const double *a_in, double *out, int col_index, int *whole
     mat_mul(a2, a2, a4);
     mat_mul(a4, a2, a6);
     /* ||A^4||^(1/4) and ||A^6||^(1/6) by roots (sqrt is correctly rounded; pow costs several times more): within
-       an ulp or two of pow's, and they only pick the degree against thresholds with a margin */
+       an ulp or two of pow's.  They only pick the degree: a norm within an ulp or two of a threshold may get the
+       neighbouring degree, which is as accurate there (none of the cylinder's matrices has been seen there) */
     double d4 = sqrt(sqrt(norm1(a4))), d6 = cbrt(sqrt(norm1(a6)));
     double eta1 = d4 > d6 ? d4 : d6;
     int m = 13, s = 0;

@@ -345,23 +345,26 @@ def _ecos_time(ssp: Path, step_size: float, stop_time: float) -> float:
     return wall
 
 
-def _best_in_turn(runs: dict, repeat: int, budget_s: float = 1.0, cap: int = 20) -> dict:
+def _best_in_turn(runs: dict, repeat: int, budget_s: float = 1.0, cap: int = 20, fatal: tuple = ()) -> dict:
     """Each of ``runs`` (name -> a function returning its wall time) run once per round, in turn, the round's
     order rotated; rounds go on to at least ``repeat``, and more while all the runs took less than ``budget_s``
     per host in all (at most ``cap``); each host's least time.  In turn, because a shared machine's speed moves
     by tens of percent over seconds: hosts timed one after the other in blocks each see a different machine,
     and their ratio moves with it (force_step's ratio against Ecos ranged 1.96-3.67 over ten benches timed in
-    blocks).  A run that raises is dropped from the rounds: its entry is the exception."""
+    blocks).  A run that raises is dropped from the rounds (and from the budget): its entry is the exception;
+    one named in ``fatal`` raises at once."""
     best: dict = {name: math.inf for name in runs}
     live = list(runs)
     spent = 0.0
     rounds = 0
-    while live and (rounds < repeat or (spent < budget_s * len(runs) and rounds < cap)):
+    while live and (rounds < repeat or (spent < budget_s * len(live) and rounds < cap)):
         k = rounds % len(live)
         for name in live[k:] + live[:k]:
             try:
                 t = runs[name]()
             except Exception as exc:           # a peer's own failure is reported, not fatal to the bench
+                if name in fatal:
+                    raise
                 best[name] = exc
                 continue
             spent += t
@@ -396,10 +399,8 @@ def peers(fmu_dir: Path | None = None, repeat: int = 3) -> list[str]:
                     missing.append(peer)
                 else:
                     runs[peer] = lambda fn=fn: fn(ssp, h, stop)
-            best = _best_in_turn(runs, repeat)
+            best = _best_in_turn(runs, repeat, fatal=("ours",))
         ours = best["ours"]
-        if isinstance(ours, Exception):
-            raise ours
         parts = [f"ours_s={ours:.3f}"]
         fastest = math.inf
         for peer in runners:

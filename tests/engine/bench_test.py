@@ -53,3 +53,21 @@ def test_a_host_that_raises_is_dropped_and_its_exception_kept():
     assert best["ours"] == 0.1
     assert isinstance(best["broken"], RuntimeError) and str(best["broken"]) == "peer crashed"
     assert calls.count("broken") == 1 and calls.count("ours") == 3
+
+
+def test_a_dropped_host_leaves_the_budget_and_a_fatal_one_raises_at_once():
+    calls: list[str] = []
+    runs = _clocked({"a": [0.125]}, calls)
+
+    def broken():
+        calls.append("broken")
+        raise RuntimeError("peer crashed")
+
+    runs["broken"] = broken
+    # the budget is 0.5 s per host still in the rounds: a alone, 4 rounds of 0.125 s
+    _best_in_turn(runs, repeat=1, budget_s=0.5, cap=20)
+    assert calls.count("a") == 4
+    calls.clear()
+    with pytest.raises(RuntimeError, match="peer crashed"):
+        _best_in_turn({"broken": broken, **_clocked({"a": [0.125]}, calls)}, repeat=3, fatal=("broken",))
+    assert calls == ["broken"]
