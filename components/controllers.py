@@ -21,6 +21,13 @@ from .parameters import ParamSpec, ParameterError, ParameterSet, anyreal, nonneg
 
 #: relative tolerance when comparing a time with a sample instant
 TIME_TOLERANCE = 1e-9
+#: most samples one communication step may take (as integrators.MAX_SUBSTEPS for sub-steps): a sample time
+#: far below the step (1e-300 s in a 1 ms step) would otherwise loop for ever inside the step
+MAX_SAMPLES_PER_STEP = 20_000
+
+
+class SampleLimitError(ArithmeticError):
+    """A communication step would take more than :data:`MAX_SAMPLES_PER_STEP` samples."""
 
 
 class SampleClock:
@@ -41,8 +48,16 @@ class SampleClock:
         return self.next_instant() < t_start + h - TIME_TOLERANCE * max(1.0, abs(t_start) + h)
 
     def due(self, t_start: float, h: float) -> int:
-        """Number of sample instants in ``[t_start, t_start + h)`` still to be taken (advances the clock)."""
+        """Number of sample instants in ``[t_start, t_start + h)`` still to be taken (advances the clock).
+
+        Raises :class:`SampleLimitError` (the clock unchanged) when that is more than
+        :data:`MAX_SAMPLES_PER_STEP`."""
         tol = TIME_TOLERANCE * max(1.0, abs(t_start) + h)
+        ahead = t_start + h - tol - self.next_instant()
+        if ahead > MAX_SAMPLES_PER_STEP * self.ts:
+            raise SampleLimitError(f"sample_time = {self.ts:.6g} s asks for about {ahead / self.ts:.3g} samples in "
+                                   f"a {h:.6g} s communication step: more than {MAX_SAMPLES_PER_STEP} (raise "
+                                   f"sample_time or shorten the step)")
         n = 0
         while self.next_instant() < t_start + h - tol:
             self.k += 1

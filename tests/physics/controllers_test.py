@@ -1,6 +1,6 @@
 import pytest
 
-from components.controllers import PID, SampleClock, pid_defaults
+from components.controllers import MAX_SAMPLES_PER_STEP, PID, SampleClock, SampleLimitError, pid_defaults
 from components.parameters import ParameterError
 
 
@@ -30,6 +30,24 @@ def test_sample_instants_do_not_depend_on_the_communication_step(h):
 def test_sample_clock_rejects_bad_period():
     with pytest.raises(ParameterError, match="sample_time"):
         SampleClock(0.0)
+
+
+@pytest.mark.parametrize("ts", [1e-300, 1e-9])
+def test_a_step_of_too_many_samples_is_refused_with_the_clock_unchanged(ts):
+    """A sample time far below the step (1e-300 s in a 1 ms step: 1e297 samples) would loop for ever inside
+    the step; past MAX_SAMPLES_PER_STEP the clock refuses, naming the sample time, and takes nothing."""
+    clock = SampleClock(ts)
+    with pytest.raises(SampleLimitError, match=r"sample_time = .* s asks for about .* samples in a 0.001 s"):
+        clock.due(0.0, 1e-3)
+    assert clock.k == 0
+
+
+def test_the_sample_limit_is_the_last_count_allowed():
+    ts = 1e-3 / MAX_SAMPLES_PER_STEP * 1.01          # just under the limit: taken, all of them
+    clock = SampleClock(ts)
+    assert clock.due(0.0, 1e-3) == 19802
+    with pytest.raises(SampleLimitError):
+        SampleClock(1e-3 / MAX_SAMPLES_PER_STEP / 1.01).due(0.0, 1e-3)
 
 
 def test_pid_holds_between_samples_and_samples_on_its_grid():
