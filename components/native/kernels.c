@@ -344,70 +344,42 @@ static const double PADE13[] = {64764752532480000.0, 32382376266240000.0, 777177
                                 1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
                                 33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0};
 
-/* solve (V - U) X = (V + U) in place by Gaussian elimination with partial pivoting; X into `x` */
-static int pade_solve(const double *u, const double *v, double *x) {
-    Mat q;
-    for (int i = 0; i < EN * EN; i++) { q[i] = v[i] - u[i]; x[i] = v[i] + u[i]; }
-    for (int col = 0; col < EN; col++) {
-        int piv = col;
-        for (int r = col + 1; r < EN; r++) if (fabs(q[r * EN + col]) > fabs(q[piv * EN + col])) piv = r;
-        if (!(q[piv * EN + col] != 0.0)) return -1;
-        if (piv != col)
-            for (int k = 0; k < EN; k++) {
-                double t = q[col * EN + k]; q[col * EN + k] = q[piv * EN + k]; q[piv * EN + k] = t;
-                t = x[col * EN + k]; x[col * EN + k] = x[piv * EN + k]; x[piv * EN + k] = t;
-            }
-        for (int r = col + 1; r < EN; r++) {
-            double f = q[r * EN + col] / q[col * EN + col];
-            if (f == 0.0) continue;
-            for (int k = col; k < EN; k++) q[r * EN + k] -= f * q[col * EN + k];
-            for (int k = 0; k < EN; k++) x[r * EN + k] -= f * x[col * EN + k];
-        }
-    }
-    for (int r = EN - 1; r >= 0; r--)
-        for (int k = 0; k < EN; k++) {
-            double s = x[r * EN + k];
-            for (int j = r + 1; j < EN; j++) s -= q[r * EN + j] * x[j * EN + k];
-            x[r * EN + k] = s / q[r * EN + r];
-        }
-    return 0;
-}
-
-/* pade_solve's column ``col`` alone: (V - U) x = (V + U)[:, col], the same operations on that column (the
-   pivots depend on V - U only, and each column is eliminated and substituted by itself), so the same floats */
-static int pade_solve_column(const double *u, const double *v, int col_index, double *x) {
+/* solve (V - U) X = (V + U)[:, c0 .. c0 + nc - 1] by Gaussian elimination with partial pivoting; X (EN rows of
+   nc) into `x`.  The pivots depend on V - U only and each column is eliminated and substituted by itself, so a
+   column comes out the same whether it is solved alone (nc = 1) or with the others (nc = EN) */
+static int pade_solve(const double *u, const double *v, int c0, int nc, double *x) {
     Mat q;
     for (int i = 0; i < EN * EN; i++) q[i] = v[i] - u[i];
-    for (int i = 0; i < EN; i++) x[i] = v[i * EN + col_index] + u[i * EN + col_index];
+    for (int i = 0; i < EN; i++)
+        for (int k = 0; k < nc; k++) x[i * nc + k] = v[i * EN + c0 + k] + u[i * EN + c0 + k];
     for (int col = 0; col < EN; col++) {
         int piv = col;
         for (int r = col + 1; r < EN; r++) if (fabs(q[r * EN + col]) > fabs(q[piv * EN + col])) piv = r;
         if (!(q[piv * EN + col] != 0.0)) return -1;
         if (piv != col) {
-            for (int k = 0; k < EN; k++) {
-                double t = q[col * EN + k]; q[col * EN + k] = q[piv * EN + k]; q[piv * EN + k] = t;
-            }
-            double t = x[col]; x[col] = x[piv]; x[piv] = t;
+            for (int k = 0; k < EN; k++) { double t = q[col * EN + k]; q[col * EN + k] = q[piv * EN + k]; q[piv * EN + k] = t; }
+            for (int k = 0; k < nc; k++) { double t = x[col * nc + k]; x[col * nc + k] = x[piv * nc + k]; x[piv * nc + k] = t; }
         }
         for (int r = col + 1; r < EN; r++) {
             double f = q[r * EN + col] / q[col * EN + col];
             if (f == 0.0) continue;
             for (int k = col; k < EN; k++) q[r * EN + k] -= f * q[col * EN + k];
-            x[r] -= f * x[col];
+            for (int k = 0; k < nc; k++) x[r * nc + k] -= f * x[col * nc + k];
         }
     }
-    for (int r = EN - 1; r >= 0; r--) {
-        double s = x[r];
-        for (int j = r + 1; j < EN; j++) s -= q[r * EN + j] * x[j];
-        x[r] = s / q[r * EN + r];
-    }
+    for (int r = EN - 1; r >= 0; r--)
+        for (int k = 0; k < nc; k++) {
+            double s = x[r * nc + k];
+            for (int j = r + 1; j < EN; j++) s -= q[r * EN + j] * x[j * nc + k];
+            x[r * nc + k] = s / q[r * EN + r];
+        }
     return 0;
 }
 
-/* exp(A) into ``out`` (6x6), or with ``col_index`` >= 0 and no squaring needed only its column col_index into
-   out[0..5] (*whole = 0; with squarings the whole matrix, *whole = 1).  A column is checked for finite values
-   alone: another column's overflow (entries near 1e306, which no cylinder makes) no longer declines it */
-static int expm6_core(const double *a_in, double *out, int col_index, int *whole) {
+/* exp(A) into ``out`` (6x6, a Mat), or with ``col_index`` >= 0 only its column col_index into out[0..5]: without
+   squarings only that column is solved for and checked for finite values (another column's overflow, entries
+   near 1e306 that no cylinder makes, does not decline it); with squarings the whole matrix is made first */
+static int expm6_core(const double *a_in, double *out, int col_index) {
     Mat a, a2, a4, a6, a8, abs_a, u, v, t, t2;
     const double theta3 = 1.495585217958292e-2, theta5 = 2.539398330063230e-1, theta7 = 9.504178996162932e-1,
                  theta9 = 2.097847961257068e0, theta13 = 4.25;
@@ -471,24 +443,23 @@ static int expm6_core(const double *a_in, double *out, int col_index, int *whole
         mat_mul(a, t, u);
     }
     if (col_index >= 0 && s == 0) {
-        *whole = 0;
-        if (pade_solve_column(u, v, col_index, out) != 0) return -1;
+        if (pade_solve(u, v, col_index, 1, out) != 0) return -1;
         for (int i = 0; i < EN; i++) if (!isfinite(out[i])) return -1;
         return 0;
     }
-    *whole = 1;
-    if (pade_solve(u, v, out) != 0) return -1;
+    if (pade_solve(u, v, 0, EN, out) != 0) return -1;
     for (int k = 0; k < s; k++) {
         mat_mul(out, out, t);
         for (int i = 0; i < EN * EN; i++) out[i] = t[i];
     }
     for (int i = 0; i < EN * EN; i++) if (!isfinite(out[i])) return -1;
+    if (col_index >= 0)
+        for (int i = 0; i < EN; i++) out[i] = out[i * EN + col_index];  /* reads only entries not yet written */
     return 0;
 }
 
 int hs_expm6(const double *a_in, double *out) {
-    int whole;
-    return expm6_core(a_in, out, -1, &whole);
+    return expm6_core(a_in, out, -1);
 }
 
 /* The last column of exp(A) through a balanced matrix: B = D^-1 A D with D a diagonal of powers of two
@@ -525,9 +496,8 @@ static int expm6_last_column_balanced(const double *a_in, double *col) {
             }
         }
     }
-    int whole;
-    if (expm6_core(b, e, 5, &whole) != 0) return -1;
-    for (int i = 0; i < EN; i++) col[i] = d[i] * (whole ? e[i * EN + 5] : e[i]) / d[5];
+    if (expm6_core(b, e, 5) != 0) return -1;
+    for (int i = 0; i < EN; i++) col[i] = d[i] * e[i] / d[5];
     return 0;
 }
 
